@@ -1,0 +1,34 @@
+# Thin front end over the CMake presets. `make demo` and `make test` work on a fresh Debian 12
+# machine as root: both install what is missing, configure and build first.
+JOBS ?= $(shell nproc)
+DEMO_IN  ?= examples/spot.obj
+DEMO_OUT ?= out/spot.ply
+TEST_PRESET := $(if $(CI),ci,release)
+
+.PHONY: deps build demo test test-asan clean
+
+deps:
+	bash cmake/install-deps.sh
+
+build: deps
+	cmake --preset release
+	cmake --build --preset release -j $(JOBS)
+
+demo: build
+	mkdir -p $(dir $(DEMO_OUT))
+	./build/release/meshmosaic $(DEMO_IN) $(DEMO_OUT)
+
+test: deps
+	cmake --preset $(TEST_PRESET)
+	cmake --build --preset $(TEST_PRESET) -j $(JOBS)
+	ctest --preset $(TEST_PRESET) -j $(JOBS)
+	$(MAKE) test-asan
+
+test-asan: deps
+	cmake --preset asan
+	cmake --build --preset asan -j $(JOBS)
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 UBSAN_OPTIONS=print_stacktrace=1 \
+	  ctest --preset asan -j $(JOBS)
+
+clean:
+	rm -rf build out

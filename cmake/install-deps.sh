@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Installs the Debian packages meshmosaic needs. A no-op when all of them are present.
+set -euo pipefail
+
+packages=(
+  build-essential cmake make pkg-config
+  libopenmesh-dev libeigen3-dev nlohmann-json3-dev libcli11-dev libdraco-dev libnanoflann-dev
+  libgtest-dev libgmock-dev
+  # Python side: checkpoint converter and the PyTorch reference used by the parity tests.
+  python3 python3-numpy python3-torch libopenblas0-openmp
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  exit 0
+fi
+
+echo "install-deps: installing ${missing[*]}" >&2
+if [ "$(id -u)" -ne 0 ]; then
+  SUDO=sudo
+else
+  SUDO=
+fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"

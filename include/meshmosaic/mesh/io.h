@@ -1,0 +1,42 @@
+// Mesh files: OBJ, PLY (ascii and binary), OFF, STL (ascii and binary) and Draco .drc, read and
+// written by extension. Readers triangulate polygons as a fan from their first corner, weld exact
+// duplicate vertices and flatten groups/objects into one mesh. Writers write to a temporary file
+// and rename it, so a failed write leaves no partial output.
+#pragma once
+
+#include <string>
+
+#include "meshmosaic/core/status.h"
+#include "meshmosaic/mesh/mesh.h"
+
+namespace mm {
+
+enum class MeshFormat { obj, ply, off, stl, drc };
+
+// From the file extension (case-insensitive). Error names the path.
+Result<MeshFormat> mesh_format_from_path(const std::string& path);
+
+struct ReadOptions {
+  bool weld_exact_duplicates = true;  // merge vertices with bit-identical coordinates
+  // Upper bound on elements a header may announce before we refuse the file (no unbounded
+  // allocation from a lying header). Real counts are further bounded by the file's size.
+  uint64_t max_elements = 1ull << 31;
+};
+
+// Errors (ErrorCode::bad_input, message "<path>: <problem>"): missing or unreadable file,
+// unknown extension, empty or truncated file, malformed content, NaN/infinite coordinates,
+// face indices out of range, no faces.
+Result<Mesh> read_mesh(const std::string& path, const ReadOptions& options = {});
+
+struct WriteOptions {
+  bool binary = true;         // PLY and STL: binary (default) or ascii
+  bool face_colors = true;    // PLY: write mesh.face_colors when present
+};
+
+// Checks, before any work is done, that the path has a known extension and that its directory
+// exists and is writable.
+Status check_output_path(const std::string& path);
+
+Status write_mesh(const std::string& path, const Mesh& mesh, const WriteOptions& options = {});
+
+}  // namespace mm

@@ -1,0 +1,86 @@
+// The architecture of a model, as the .mmw header describes it. Weights, State and the engine
+// all read this one struct; src/model/config.cpp holds the presets, validation and JSON mapping.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "meshmosaic/core/status.h"
+
+namespace mm {
+
+// One hourglass level. Levels are listed outer (token rate) to inner. Every level but the
+// innermost has pre-blocks, a down/up sampling by `shorten` around the next level, and
+// post-blocks; the innermost has only `n_pre` blocks (n_post = 0, shorten = 0).
+struct HourglassLevel {
+  int n_pre = 0;
+  int n_post = 0;
+  int shorten = 0;
+};
+
+struct DecoderConfig {
+  int n_embd = 1280;               // C
+  int n_head = 10;
+  int head_size = 128;             // n_embd / n_head
+  int intermediate_size = 5120;    // SwiGLU hidden width
+  int vocab_size = 4738;
+  std::vector<HourglassLevel> levels = {{4, 4, 3}, {4, 4, 3}, {5, 0, 0}};
+  float rope_base = 10000.0f;
+  bool rope_bf16 = true;           // round the cos/sin tables to bfloat16, as DeepMesh does
+  float norm_eps = 1e-5f;          // RMSNorm eps of the decoder
+  int window = 9000;               // KV window at level 0 (levels below: ceil(window / 3^l))
+  int slide = 4500;                // rebuild every `slide` tokens past the first window
+};
+
+// Michelangelo point-cloud encoder plus DeepMesh's projections to the decoder width.
+struct EncoderConfig {
+  int width = 768;
+  int n_head = 12;
+  int n_latents = 256;             // queries = n_latents + 1
+  int n_layers = 8;                // self-attention blocks after the cross-attention block
+  int n_freqs = 8;                 // Fourier frequencies 2^0 .. 2^(n_freqs-1)
+  bool include_pi = false;
+  int point_feats = 3;             // normals after xyz: input features = 3 + 6*n_freqs + point_feats
+  int mlp_ratio = 4;               // MLP hidden = mlp_ratio * width
+  float norm_eps = 1e-5f;          // LayerNorm eps
+  int cond_dim = 1024;             // cond_head_proj / cond_proj output; `linear` maps it to n_embd
+  int n_points = 16384;            // points per cloud the model expects
+  int input_features() const { return 3 + 6 * n_freqs + point_feats; }
+};
+
+// MeshMosaic additions; all off for a converted DeepMesh checkpoint.
+struct ExtensionsConfig {
+  bool global_condition = false;   // encoder on the global cloud + Linear C->C, 257 more tokens
+  bool boundary_gru = false;       // GRU over boundary-token embeddings, Linear H->C, 1 token
+  int gru_hidden = 0;              // H
+  bool boundary_prefix = false;    // boundary tokens prepended to the prompt before BOS
+  int max_boundary_faces = 512;
+  std::string global_frame = "shape";  // "shape" or "patch": frame of the global point cloud
+};
+
+// Token ids (DeepMesh vocabulary).
+struct VocabConfig {
+  int n_patch = 64;                // 4^3 L1 cells
+  int n_block = 512;               // 8^3 L2 cells
+  int n_offset = 4096;             // 16^3 voxels
+  int bos = 4736;
+  int eos = 4737;
+  int quant_levels = 512;
+};
+
+struct ModelConfig {
+  std::string architecture = "meshmosaic-hourglass";
+  DecoderConfig decoder;
+  EncoderConfig encoder;
+  ExtensionsConfig extensions;
+  VocabConfig vocab;
+
+  // Length of the cross-attention context: 257 local (+257 global) (+1 GRU).
+  int context_tokens() const {
+    const int n_cond = encoder.n_latents + 1;
+    return n_cond + (extensions.global_condition ? n_cond : 0) + (extensions.boundary_gru ? 1 : 0);
+  }
+};
+
+}  // namespace mm

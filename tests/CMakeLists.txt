@@ -1,0 +1,42 @@
+include(GoogleTest)
+
+# One GoogleTest executable per module folder: tests/<module>/*_test.cpp -> test_<module>.
+# Sanitizer builds run these only; the Python tests (*_test.py) run in the normal build.
+file(GLOB MM_TEST_DIRS LIST_DIRECTORIES true ${CMAKE_CURRENT_SOURCE_DIR}/*)
+foreach(test_dir ${MM_TEST_DIRS})
+  if(NOT IS_DIRECTORY ${test_dir})
+    continue()
+  endif()
+  get_filename_component(module ${test_dir} NAME)
+  file(GLOB cpp_tests CONFIGURE_DEPENDS ${test_dir}/*_test.cpp)
+  if(cpp_tests)
+    add_executable(test_${module} ${cpp_tests})
+    target_link_libraries(test_${module} PRIVATE meshmosaic_core GTest::gtest GTest::gtest_main GTest::gmock)
+    target_compile_definitions(test_${module} PRIVATE
+      MM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+      MM_BINARY_DIR="${CMAKE_BINARY_DIR}")
+    mm_target_options(test_${module})
+    gtest_discover_tests(test_${module} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "unit;${module}")
+  endif()
+  file(GLOB py_tests CONFIGURE_DEPENDS ${test_dir}/*_test.py)
+  if(py_tests AND MESHMOSAIC_PYTHON AND NOT MESHMOSAIC_SANITIZE)
+    foreach(py_test ${py_tests})
+      get_filename_component(py_name ${py_test} NAME_WE)
+      add_test(NAME py_${module}_${py_name}
+               COMMAND ${MESHMOSAIC_PYTHON} ${py_test}
+               WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+      set_tests_properties(py_${module}_${py_name} PROPERTIES LABELS "python;${module}"
+        ENVIRONMENT "MESHMOSAIC_BUILD_DIR=${CMAKE_BINARY_DIR};MESHMOSAIC_SOURCE_DIR=${CMAKE_SOURCE_DIR};PYTHONPATH=${CMAKE_SOURCE_DIR}/weights-format")
+    endforeach()
+  endif()
+endforeach()
+
+# Benchmarks: tests/bench/*.cpp, one executable each, built but never run by ctest.
+file(GLOB MM_BENCHES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
+foreach(bench ${MM_BENCHES})
+  get_filename_component(bench_name ${bench} NAME_WE)
+  add_executable(bench_${bench_name} ${bench})
+  target_link_libraries(bench_${bench_name} PRIVATE meshmosaic_core)
+  target_compile_definitions(bench_${bench_name} PRIVATE MM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  mm_target_options(bench_${bench_name})
+endforeach()
