@@ -28,7 +28,7 @@ target_compile_definitions(meshmosaic_core PUBLIC
   MESHMOSAIC_VERSION="${PROJECT_VERSION}"
   MESHMOSAIC_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(meshmosaic_core PUBLIC
-  Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX mm_openmesh mm_draco)
+  Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX nanoflann::nanoflann mm_openmesh mm_draco)
 mm_target_options(meshmosaic_core)
 
 # ---- apps: apps/meshmosaic -> meshmosaic, apps/<name> -> meshmosaic-<name> ----------------------

@@ -3,6 +3,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 2.1 REQUIRED)
 find_package(OpenMP REQUIRED)
+find_package(nanoflann REQUIRED)
 
 # OpenMesh: Debian ships the libraries and headers; its CMake config is not always installed.
 find_package(OpenMesh QUIET CONFIG)
