@@ -1,0 +1,182 @@
+#include "meshmosaic/mesh/io.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <unordered_map>
+
+#include "io_common.h"
+#include "meshmosaic/core/random.h"
+
+namespace mm {
+
+namespace fs = std::filesystem;
+
+Result<MeshFormat> mesh_format_from_path(const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  if (ext == ".obj") return MeshFormat::obj;
+  if (ext == ".ply") return MeshFormat::ply;
+  if (ext == ".off") return MeshFormat::off;
+  if (ext == ".stl") return MeshFormat::stl;
+  if (ext == ".drc") return MeshFormat::drc;
+  return input_error(path + ": unknown mesh extension '" + ext +
+                     "' (expected .obj, .ply, .off, .stl or .drc)");
+}
+
+namespace mesh_io {
+
+Result<std::string> read_file(const std::string& path) {
+  std::error_code ec;
+  const fs::file_status st = fs::status(path, ec);
+  if (ec || !fs::exists(st)) return input_error(path + ": no such file");
+  if (fs::is_directory(st)) return input_error(path + ": is a directory, not a mesh file");
+  std::FILE* file = std::fopen(path.c_str(), "rb");
+  if (!file) return input_error(path + ": cannot open: " + std::strerror(errno));
+  std::string data;
+  char buffer[1 << 16];
+  size_t n;
+  while ((n = std::fread(buffer, 1, sizeof(buffer), file)) > 0) data.append(buffer, n);
+  const bool failed = std::ferror(file);
+  std::fclose(file);
+  if (failed) return input_error(path + ": read error");
+  if (data.empty()) return input_error(path + ": empty file");
+  return data;
+}
+
+namespace {
+
+struct Vec3Hash {
+  size_t operator()(const Vec3& v) const {
+    uint64_t h = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double x = v[a] == 0.0 ? 0.0 : v[a];  // -0 and +0 are the same point
+      uint64_t bits;
+      std::memcpy(&bits, &x, sizeof(bits));
+      h = mix64(h ^ bits);
+    }
+    return h;
+  }
+};
+
+struct Vec3Equal {
+  bool operator()(const Vec3& a, const Vec3& b) const { return a[0] == b[0] && a[1] == b[1] && a[2] == b[2]; }
+};
+
+void weld_exact_duplicates(Mesh& mesh) {
+  std::unordered_map<Vec3, int32_t, Vec3Hash, Vec3Equal> first_index;
+  first_index.reserve(mesh.vertices.size());
+  std::vector<int32_t> remap(mesh.vertices.size());
+  std::vector<Vec3> welded;
+  welded.reserve(mesh.vertices.size());
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    auto [it, inserted] = first_index.try_emplace(mesh.vertices[i], static_cast<int32_t>(welded.size()));
+    if (inserted) welded.push_back(mesh.vertices[i]);
+    remap[i] = it->second;
+  }
+  if (welded.size() == mesh.vertices.size()) return;
+  for (Face& f : mesh.faces)
+    for (int32_t& v : f) v = remap[v];
+  mesh.vertices = std::move(welded);
+}
+
+}  // namespace
+
+Status finish_mesh(const std::string& path, Mesh& mesh, const ReadOptions& options) {
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    if (!mesh.vertices[i].allFinite())
+      return input_error(path + ": vertex " + std::to_string(i) + " has a NaN or infinite coordinate");
+  }
+  const int64_t n_vertices = static_cast<int64_t>(mesh.vertices.size());
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    for (int32_t v : mesh.faces[f]) {
+      if (v < 0 || v >= n_vertices)
+        return input_error(path + ": face " + std::to_string(f) + " has vertex index " + std::to_string(v) +
+                           " out of range (mesh has " + std::to_string(n_vertices) + " vertices)");
+    }
+  }
+  if (mesh.faces.empty()) return input_error(path + ": mesh has no faces");
+  if (!mesh.face_colors.empty() && mesh.face_colors.size() != mesh.faces.size()) mesh.face_colors.clear();
+  if (options.weld_exact_duplicates) weld_exact_duplicates(mesh);
+  return {};
+}
+
+}  // namespace mesh_io
+
+Result<Mesh> read_mesh(const std::string& path, const ReadOptions& options) {
+  MM_ASSIGN_OR_RETURN(const MeshFormat format, mesh_format_from_path(path));
+  MM_ASSIGN_OR_RETURN(const std::string data, mesh_io::read_file(path));
+  Mesh mesh;
+  Status status;
+  try {
+    switch (format) {
+      case MeshFormat::obj: status = mesh_io::read_obj(path, data, mesh, options); break;
+      case MeshFormat::ply: status = mesh_io::read_ply(path, data, mesh, options); break;
+      case MeshFormat::off: status = mesh_io::read_off(path, data, mesh, options); break;
+      case MeshFormat::stl: status = mesh_io::read_stl(path, data, mesh, options); break;
+      case MeshFormat::drc: status = mesh_io::read_drc(path, data, mesh, options); break;
+    }
+  } catch (const std::bad_alloc&) {
+    return input_error(path + ": out of memory while reading (file too large?)");
+  } catch (const std::exception& e) {
+    return internal_error(path + ": " + e.what());
+  }
+  MM_RETURN_IF_ERROR(status);
+  MM_RETURN_IF_ERROR(mesh_io::finish_mesh(path, mesh, options));
+  return mesh;
+}
+
+Status check_output_path(const std::string& path) {
+  MM_ASSIGN_OR_RETURN(const MeshFormat format, mesh_format_from_path(path));
+  (void)format;
+  fs::path dir = fs::path(path).parent_path();
+  if (dir.empty()) dir = ".";
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return input_error(path + ": output directory does not exist");
+  if (::access(dir.c_str(), W_OK) != 0) return input_error(path + ": output directory is not writable");
+  if (fs::is_directory(path, ec)) return input_error(path + ": is a directory");
+  return {};
+}
+
+Status write_mesh(const std::string& path, const Mesh& mesh, const WriteOptions& options) {
+  MM_RETURN_IF_ERROR(check_output_path(path));
+  MM_ASSIGN_OR_RETURN(const MeshFormat format, mesh_format_from_path(path));
+  std::string bytes;
+  try {
+    switch (format) {
+      case MeshFormat::obj: bytes = mesh_io::write_obj(mesh); break;
+      case MeshFormat::ply: bytes = mesh_io::write_ply(mesh, options); break;
+      case MeshFormat::off: bytes = mesh_io::write_off(mesh); break;
+      case MeshFormat::stl: bytes = mesh_io::write_stl(mesh, options); break;
+      case MeshFormat::drc: {
+        MM_ASSIGN_OR_RETURN(bytes, mesh_io::write_drc(mesh));
+        break;
+      }
+    }
+  } catch (const std::bad_alloc&) {
+    return internal_error(path + ": out of memory while encoding the mesh");
+  }
+  // Write beside the target and rename, so no reader ever sees a partial file.
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  std::FILE* file = std::fopen(tmp.c_str(), "wb");
+  if (!file) return internal_error(path + ": cannot create: " + std::strerror(errno));
+  const bool wrote = std::fwrite(bytes.data(), 1, bytes.size(), file) == bytes.size();
+  const bool closed = std::fclose(file) == 0;
+  if (!wrote || !closed) {
+    std::remove(tmp.c_str());
+    return internal_error(path + ": write failed (disk full?)");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string reason = std::strerror(errno);
+    std::remove(tmp.c_str());
+    return internal_error(path + ": cannot rename temporary file: " + reason);
+  }
+  return {};
+}
+
+}  // namespace mm
