@@ -109,6 +109,7 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
     const size_t n = split_words(line, words, 6);
     if (n == 0) continue;
     const std::string_view key = words[0];
+    if (cursor.at_end() && key != "end_header") break;  // the file ends inside the header
     if (key == "end_header") {
       header_done = true;
       break;
