@@ -1,0 +1,46 @@
+// Assembly of generated patches into one half-edge mesh (OpenMesh), spec/meshmosaic.md section 2,
+// step 4.8: merge near boundary vertices, drop duplicate faces, keep would-be non-manifold faces
+// by giving them their own vertices.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "meshmosaic/mesh/mesh.h"
+
+namespace mm {
+
+struct AssembleReport {
+  size_t added_faces = 0;
+  size_t duplicate_faces = 0;     // already present (the model may re-emit boundary faces)
+  size_t degenerate_faces = 0;    // two corners merged into one vertex
+  size_t split_faces = 0;         // would have been non-manifold: added with duplicated vertices
+  size_t merged_vertices = 0;     // generated vertices snapped onto assembled boundary vertices
+  bool flipped = false;           // the patch's winding was reversed to match its neighbours
+};
+
+class Assembler {
+ public:
+  Assembler();
+  ~Assembler();
+  Assembler(const Assembler&) = delete;
+  Assembler& operator=(const Assembler&) = delete;
+
+  // Adds an indexed patch (global frame). Its vertices within `tolerance` of a vertex of the
+  // assembled faces `boundary_faces` merge into that vertex.
+  AssembleReport add_patch(const Mesh& patch, int32_t patch_id, const std::vector<int32_t>& boundary_faces,
+                           double tolerance);
+
+  size_t n_faces() const;
+  // The assembled mesh, faces in insertion order; face_patch()[f] is the patch of face f.
+  Mesh mesh() const;
+  const std::vector<int32_t>& face_patch() const { return face_patch_; }
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::vector<int32_t> face_patch_;
+};
+
+}  // namespace mm

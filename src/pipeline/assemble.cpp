@@ -1,0 +1,161 @@
+#include "meshmosaic/pipeline/assemble.h"
+
+#include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
+#include <OpenMesh/Core/System/omstream.hh>
+#include <nanoflann.hpp>
+
+#include <algorithm>
+#include <map>
+#include <unordered_set>
+
+#include "meshmosaic/core/random.h"
+#include "meshmosaic/mesh/preprocess.h"
+
+namespace mm {
+
+namespace {
+
+struct HalfEdgeTraits : public OpenMesh::DefaultTraitsDouble {};
+using HalfEdgeMesh = OpenMesh::TriMesh_ArrayKernelT<HalfEdgeTraits>;
+
+struct TripleHash {
+  size_t operator()(const std::array<int32_t, 3>& t) const {
+    return mix64((static_cast<uint64_t>(t[0]) << 42) ^ (static_cast<uint64_t>(t[1]) << 21) ^ static_cast<uint64_t>(t[2]));
+  }
+};
+
+std::array<int32_t, 3> sorted_triple(int32_t a, int32_t b, int32_t c) {
+  std::array<int32_t, 3> t = {a, b, c};
+  std::sort(t.begin(), t.end());
+  return t;
+}
+
+struct PointList {
+  std::vector<Vec3> points;
+  size_t kdtree_get_point_count() const { return points.size(); }
+  double kdtree_get_pt(size_t i, size_t dim) const { return points[i][dim]; }
+  template <class Box>
+  bool kdtree_get_bbox(Box&) const { return false; }
+};
+using PointTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, PointList>, PointList, 3, uint32_t>;
+
+}  // namespace
+
+struct Assembler::Impl {
+  HalfEdgeMesh mesh;
+  std::unordered_set<std::array<int32_t, 3>, TripleHash> face_keys;  // sorted vertex triples
+};
+
+Assembler::Assembler() : impl_(std::make_unique<Impl>()) {
+  // OpenMesh reports every refused face on its error stream; refusals are expected and counted.
+  omerr().disable();
+}
+
+Assembler::~Assembler() = default;
+
+size_t Assembler::n_faces() const { return impl_->mesh.n_faces(); }
+
+AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const std::vector<int32_t>& boundary_faces,
+                                    double tolerance) {
+  AssembleReport report;
+  HalfEdgeMesh& m = impl_->mesh;
+
+  // Candidate vertices to snap to: the corners of the boundary faces.
+  PointList targets;
+  std::vector<int32_t> target_vertex;
+  {
+    std::vector<int32_t> seen;
+    for (int32_t f : boundary_faces)
+      for (const auto vh : m.fv_range(m.face_handle(f))) seen.push_back(vh.idx());
+    std::sort(seen.begin(), seen.end());
+    seen.erase(std::unique(seen.begin(), seen.end()), seen.end());
+    for (int32_t v : seen) {
+      const auto p = m.point(m.vertex_handle(v));
+      targets.points.emplace_back(p[0], p[1], p[2]);
+      target_vertex.push_back(v);
+    }
+  }
+  PointTree tree(3, targets, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  if (!targets.points.empty()) tree.buildIndex();
+
+  // Map every patch vertex to an assembled vertex (merged) or a new one.
+  std::vector<int32_t> vertex_of(patch.vertices.size());
+  for (size_t i = 0; i < patch.vertices.size(); ++i) {
+    const Vec3& p = patch.vertices[i];
+    int32_t merged = -1;
+    if (!targets.points.empty()) {
+      uint32_t index;
+      double d2;
+      nanoflann::KNNResultSet<double, uint32_t> result(1);
+      result.init(&index, &d2);
+      tree.findNeighbors(result, p.data(), nanoflann::SearchParams());
+      if (d2 <= tolerance * tolerance) merged = target_vertex[index];
+    }
+    if (merged >= 0) {
+      vertex_of[i] = merged;
+      ++report.merged_vertices;
+    } else {
+      vertex_of[i] = m.add_vertex(HalfEdgeMesh::Point(p[0], p[1], p[2])).idx();
+    }
+  }
+
+  // Orientation vote: an edge shared with the assembled mesh agrees when it runs opposite to the
+  // existing half-edge. Most disagreeing means the patch was generated with the other winding.
+  int64_t agree = 0, disagree = 0;
+  for (const Face& t : patch.faces)
+    for (int k = 0; k < 3; ++k) {
+      const int32_t a = vertex_of[t[k]], b = vertex_of[t[(k + 1) % 3]];
+      if (a == b) continue;
+      const auto heh = m.find_halfedge(m.vertex_handle(a), m.vertex_handle(b));
+      if (heh.is_valid() && !m.is_boundary(heh)) ++disagree;  // same direction already used
+      const auto opposite = m.find_halfedge(m.vertex_handle(b), m.vertex_handle(a));
+      if (opposite.is_valid() && !m.is_boundary(opposite)) ++agree;
+    }
+  report.flipped = disagree > agree;
+
+  for (const Face& t : patch.faces) {
+    int32_t c[3] = {vertex_of[t[0]], vertex_of[t[1]], vertex_of[t[2]]};
+    if (report.flipped) std::swap(c[1], c[2]);
+    if (c[0] == c[1] || c[1] == c[2] || c[0] == c[2]) {
+      ++report.degenerate_faces;
+      continue;
+    }
+    const auto key = sorted_triple(c[0], c[1], c[2]);
+    if (impl_->face_keys.count(key)) {
+      ++report.duplicate_faces;
+      continue;
+    }
+    auto fh = m.add_face(m.vertex_handle(c[0]), m.vertex_handle(c[1]), m.vertex_handle(c[2]));
+    if (!fh.is_valid()) {
+      // Non-manifold here: keep the face on its own copies of the corners.
+      HalfEdgeMesh::VertexHandle copies[3];
+      for (int k = 0; k < 3; ++k) copies[k] = m.add_vertex(m.point(m.vertex_handle(c[k])));
+      fh = m.add_face(copies[0], copies[1], copies[2]);
+      ++report.split_faces;
+    }
+    impl_->face_keys.insert(key);
+    face_patch_.push_back(patch_id);
+    ++report.added_faces;
+  }
+  return report;
+}
+
+Mesh Assembler::mesh() const {
+  const HalfEdgeMesh& m = impl_->mesh;
+  Mesh out;
+  out.vertices.reserve(m.n_vertices());
+  for (const auto vh : m.vertices()) {
+    const auto p = m.point(vh);
+    out.vertices.emplace_back(p[0], p[1], p[2]);
+  }
+  out.faces.reserve(m.n_faces());
+  for (const auto fh : m.faces()) {
+    Face f;
+    int k = 0;
+    for (const auto vh : m.fv_range(fh)) f[k++] = vh.idx();
+    out.faces.push_back(f);
+  }
+  return out;
+}
+
+}  // namespace mm

@@ -1,0 +1,76 @@
+#include "meshmosaic/pipeline/order.h"
+
+#include <algorithm>
+#include <deque>
+#include <set>
+
+#include "meshmosaic/pipeline/face_graph.h"
+
+namespace mm {
+
+std::vector<PatchInfo> describe_patches(const Mesh& mesh, const std::vector<int32_t>& labels, int32_t n_patches) {
+  const FaceGraph g = build_face_graph(mesh);
+  std::vector<PatchInfo> patches(n_patches);
+  std::vector<double> area(n_patches, 0.0);
+  std::vector<std::set<int32_t>> neighbours(n_patches);
+  for (size_t f = 0; f < labels.size(); ++f) {
+    const int32_t p = labels[f];
+    patches[p].faces.push_back(static_cast<int32_t>(f));
+    // Degenerate faces still count, with a tiny weight, so a patch of only such faces has a centroid.
+    const double w = g.areas[f] + 1e-300;
+    patches[p].centroid += w * g.centroids[f];
+    area[p] += w;
+    for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k) {
+      const int32_t q = labels[g.links[k].face];
+      if (q != p) neighbours[p].insert(q);
+    }
+  }
+  for (int32_t p = 0; p < n_patches; ++p) {
+    if (area[p] > 0) patches[p].centroid /= area[p];
+    patches[p].neighbours.assign(neighbours[p].begin(), neighbours[p].end());
+  }
+  return patches;
+}
+
+std::vector<int32_t> bfs_patch_order(const std::vector<PatchInfo>& patches, int up_axis) {
+  const int a0 = up_axis, a1 = up_axis == 0 ? 1 : 0, a2 = up_axis == 2 ? 1 : 2;
+  const auto lower = [&](int32_t p, int32_t q) {
+    const Vec3& c = patches[p].centroid;
+    const Vec3& d = patches[q].centroid;
+    if (c[a0] != d[a0]) return c[a0] < d[a0];
+    if (c[a1] != d[a1]) return c[a1] < d[a1];
+    if (c[a2] != d[a2]) return c[a2] < d[a2];
+    return p < q;
+  };
+  const int32_t n = static_cast<int32_t>(patches.size());
+  std::vector<int32_t> by_height(n);
+  for (int32_t p = 0; p < n; ++p) by_height[p] = p;
+  std::sort(by_height.begin(), by_height.end(), lower);
+
+  std::vector<char> visited(n, 0);
+  std::vector<int32_t> order;
+  order.reserve(n);
+  std::deque<int32_t> queue;
+  std::vector<int32_t> next;
+  for (int32_t start : by_height) {
+    if (visited[start]) continue;
+    visited[start] = 1;
+    queue.push_back(start);
+    while (!queue.empty()) {
+      const int32_t p = queue.front();
+      queue.pop_front();
+      order.push_back(p);
+      next.clear();
+      for (int32_t q : patches[p].neighbours)
+        if (!visited[q]) next.push_back(q);
+      std::sort(next.begin(), next.end(), lower);
+      for (int32_t q : next) {
+        visited[q] = 1;
+        queue.push_back(q);
+      }
+    }
+  }
+  return order;
+}
+
+}  // namespace mm
