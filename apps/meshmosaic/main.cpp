@@ -1,19 +1,50 @@
 // `meshmosaic IN OUT [options]`: argument parsing only; the work is mm::run_meshmosaic.
 #include <CLI/CLI.hpp>
+#include <unistd.h>
 
+#include <atomic>
+#include <csignal>
 #include <cstdio>
 
 #include "meshmosaic/core/cli.h"
+#include "meshmosaic/pipeline/model_generator.h"
 #include "meshmosaic/pipeline/run.h"
+
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+
+void on_sigint(int) { g_interrupted.store(true); }
+
+}  // namespace
 
 int main(int argc, char** argv) {
   constexpr const char* tool = "meshmosaic";
-  mm::RunOptions options;
+  mm::RunOptions o;
+  std::string up = "y";
   CLI::App app{"meshmosaic: turn a reference shape into an artist mesh (MeshMosaic, local-to-global)"};
-  app.add_option("input", options.input_path, "input mesh (.obj .ply .off .stl .drc)")->required();
-  app.add_option("output", options.output_path, "output mesh, format from the extension")->required();
-  app.add_option("--threads", options.threads, "worker threads (0 = all cores)");
-  app.add_flag("--quiet,-q", options.quiet, "print nothing but errors");
+  app.add_option("input", o.input_path, "input mesh (.obj .ply .off .stl .drc)")->required();
+  app.add_option("output", o.output_path, "output mesh, format from the extension")->required();
+  app.add_option("--model", o.model_path, "model file (.mmw)");
+  app.add_flag("--oracle", o.oracle, "self-test: each patch's tokens come from the tokenizer, not the network");
+  app.add_option("--segment", o.segment, "auto | random | components | none | labels:FILE")->capture_default_str();
+  app.add_option("--patch-faces", o.patch_faces, "maximum input faces per patch (auto), mean size (random)")
+      ->capture_default_str();
+  app.add_option("--up", up, "up axis for the patch order: x, y or z")->capture_default_str();
+  app.add_option("--boundary-margin", o.boundary_margin,
+                 "boundary faces lie within this fraction of the bounding-box diagonal")
+      ->capture_default_str();
+  app.add_option("--max-patch-tokens", o.max_patch_tokens, "token budget per patch")->capture_default_str();
+  app.add_option("--max-faces", o.max_faces, "stop after this many output faces (0 = no limit)")->capture_default_str();
+  app.add_option("--seed", o.seed, "random seed")->capture_default_str();
+  app.add_option("--temperature", o.temperature, "sampling temperature (0 = greedy)")->capture_default_str();
+  app.add_option("--retries", o.retries, "resample a patch that decodes to no face this many times")
+      ->capture_default_str();
+  app.add_option("--threads", o.threads, "worker threads (0 = all cores)")->capture_default_str();
+  app.add_option("--report", o.report_path, "write a JSON report here");
+  app.add_option("--dump-patches", o.dump_dir, "write each input and generated patch and the labels here");
+  app.add_flag("--color-patches", o.color_patches, "colour faces by patch (PLY output)");
+  app.add_flag("--quiet,-q", o.quiet, "print nothing but errors");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
   try {
     app.parse(argc, argv);
@@ -24,13 +55,20 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return mm::report_error(tool, mm::usage_error(std::string(e.what()) + " (see --help)"));
   }
+  if (up == "x") o.up_axis = 0;
+  else if (up == "y") o.up_axis = 1;
+  else if (up == "z") o.up_axis = 2;
+  else return mm::report_error(tool, mm::usage_error("--up must be x, y or z, not '" + up + "'"));
+  o.progress_tty = ::isatty(STDERR_FILENO);
+  o.interrupt = &g_interrupted;
+  std::signal(SIGINT, on_sigint);
 
-  const auto summary = mm::run_meshmosaic(options);
-  if (!summary.ok()) return mm::report_error(tool, summary.status());
-  if (!options.quiet) {
-    std::fprintf(stderr, "%s: %s: %zu faces -> %s: %zu faces (%zu degenerate dropped, %zu boundary edges, %zu non-manifold edges)\n",
-                 tool, options.input_path.c_str(), summary->input_faces, options.output_path.c_str(),
-                 summary->output_faces, summary->dropped_faces, summary->boundary_edges, summary->non_manifold_edges);
+  const auto report = mm::run_meshmosaic(o, mm::model_generator_factory());
+  if (!report.ok()) return mm::report_error(tool, report.status());
+  if (!o.quiet) {
+    std::fprintf(stderr, "meshmosaic: %s: %zu faces -> %s: %zu faces in %zu patches, %.1fs (%zu boundary edges, %zu non-manifold edges)\n",
+                 o.input_path.c_str(), report->input_faces, o.output_path.c_str(), report->output_faces,
+                 report->patches_generated, report->total_seconds, report->boundary_edges, report->non_manifold_edges);
   }
   return 0;
 }

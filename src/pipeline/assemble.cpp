@@ -5,6 +5,7 @@
 #include <nanoflann.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <unordered_set>
 
@@ -39,10 +40,30 @@ struct PointList {
 };
 using PointTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, PointList>, PointList, 3, uint32_t>;
 
+// Vertices on an edge that only one face of `patch` uses.
+std::vector<char> open_boundary_vertices(const Mesh& patch) {
+  std::vector<std::pair<int32_t, int32_t>> edges;
+  for (const Face& t : patch.faces)
+    for (int k = 0; k < 3; ++k) {
+      const int32_t a = t[k], b = t[(k + 1) % 3];
+      if (a != b) edges.emplace_back(std::min(a, b), std::max(a, b));
+    }
+  std::sort(edges.begin(), edges.end());
+  std::vector<char> on_rim(patch.vertices.size(), 0);
+  for (size_t i = 0; i < edges.size();) {
+    size_t j = i;
+    while (j < edges.size() && edges[j] == edges[i]) ++j;
+    if (j - i == 1) on_rim[edges[i].first] = on_rim[edges[i].second] = 1;
+    i = j;
+  }
+  return on_rim;
+}
+
 }  // namespace
 
 struct Assembler::Impl {
   HalfEdgeMesh mesh;
+  std::vector<double> error_bound;  // (n_vertices): e(u) of the merge rule
   std::unordered_set<std::array<int32_t, 3>, TripleHash> face_keys;  // sorted vertex triples
 };
 
@@ -56,13 +77,16 @@ Assembler::~Assembler() = default;
 size_t Assembler::n_faces() const { return impl_->mesh.n_faces(); }
 
 AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const std::vector<int32_t>& boundary_faces,
-                                    double tolerance) {
+                                    double cell_size, const Vec3& translation) {
   AssembleReport report;
   HalfEdgeMesh& m = impl_->mesh;
+  std::vector<double>& error_bound = impl_->error_bound;
+  const double half_diagonal = 0.5 * std::sqrt(3.0) * cell_size;
 
-  // Candidate vertices to snap to: the corners of the boundary faces.
+  // Candidate vertices to merge into: the corners of the boundary faces.
   PointList targets;
   std::vector<int32_t> target_vertex;
+  double max_bound = 0;
   {
     std::vector<int32_t> seen;
     for (int32_t f : boundary_faces)
@@ -70,33 +94,56 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
     std::sort(seen.begin(), seen.end());
     seen.erase(std::unique(seen.begin(), seen.end()), seen.end());
     for (int32_t v : seen) {
+      if (!m.is_boundary(m.vertex_handle(v))) continue;  // only open seams can be glued
       const auto p = m.point(m.vertex_handle(v));
       targets.points.emplace_back(p[0], p[1], p[2]);
       target_vertex.push_back(v);
+      max_bound = std::max(max_bound, error_bound[v]);
     }
   }
-  PointTree tree(3, targets, nanoflann::KDTreeSingleIndexAdaptorParams(16));
-  if (!targets.points.empty()) tree.buildIndex();
 
-  // Map every patch vertex to an assembled vertex (merged) or a new one.
-  std::vector<int32_t> vertex_of(patch.vertices.size());
-  for (size_t i = 0; i < patch.vertices.size(); ++i) {
-    const Vec3& p = patch.vertices[i];
-    int32_t merged = -1;
-    if (!targets.points.empty()) {
-      uint32_t index;
-      double d2;
-      nanoflann::KNNResultSet<double, uint32_t> result(1);
-      result.init(&index, &d2);
-      tree.findNeighbors(result, p.data(), nanoflann::SearchParams());
-      if (d2 <= tolerance * tolerance) merged = target_vertex[index];
+  // All admissible (generated, assembled) pairs, then a one-to-one matching, nearest first.
+  std::vector<int32_t> vertex_of(patch.vertices.size(), -1);
+  if (!targets.points.empty()) {
+    PointTree tree(3, targets, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+    tree.buildIndex();
+    struct Pair {
+      double distance;
+      int32_t generated, target;
+      bool operator<(const Pair& o) const {
+        return distance != o.distance ? distance < o.distance
+                                      : (generated != o.generated ? generated < o.generated : target < o.target);
+      }
+    };
+    std::vector<Pair> pairs;
+    std::vector<std::pair<uint32_t, double>> matches;
+    const double radius = half_diagonal + max_bound;
+    const std::vector<char> on_rim = open_boundary_vertices(patch);
+    for (size_t i = 0; i < patch.vertices.size(); ++i) {
+      if (!on_rim[i]) continue;
+      matches.clear();
+      tree.radiusSearch(patch.vertices[i].data(), radius * radius, matches, nanoflann::SearchParams(32, 0, false));
+      for (const auto& [k, d2] : matches) {
+        const double d = std::sqrt(d2);
+        if (d <= half_diagonal + error_bound[target_vertex[k]])
+          pairs.push_back({d, static_cast<int32_t>(i), static_cast<int32_t>(k)});
+      }
     }
-    if (merged >= 0) {
-      vertex_of[i] = merged;
+    std::sort(pairs.begin(), pairs.end());
+    std::vector<char> target_used(targets.points.size(), 0);
+    for (const Pair& p : pairs) {
+      if (vertex_of[p.generated] >= 0 || target_used[p.target]) continue;
+      vertex_of[p.generated] = target_vertex[p.target];
+      target_used[p.target] = 1;
       ++report.merged_vertices;
-    } else {
-      vertex_of[i] = m.add_vertex(HalfEdgeMesh::Point(p[0], p[1], p[2])).idx();
     }
+  }
+  const double new_bound = half_diagonal + translation.norm();
+  for (size_t i = 0; i < patch.vertices.size(); ++i) {
+    if (vertex_of[i] >= 0) continue;
+    const Vec3 p = patch.vertices[i] + translation;
+    vertex_of[i] = m.add_vertex(HalfEdgeMesh::Point(p[0], p[1], p[2])).idx();
+    error_bound.push_back(new_bound);
   }
 
   // Orientation vote: an edge shared with the assembled mesh agrees when it runs opposite to the
@@ -129,7 +176,10 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
     if (!fh.is_valid()) {
       // Non-manifold here: keep the face on its own copies of the corners.
       HalfEdgeMesh::VertexHandle copies[3];
-      for (int k = 0; k < 3; ++k) copies[k] = m.add_vertex(m.point(m.vertex_handle(c[k])));
+      for (int k = 0; k < 3; ++k) {
+        copies[k] = m.add_vertex(m.point(m.vertex_handle(c[k])));
+        error_bound.push_back(error_bound[c[k]]);
+      }
       fh = m.add_face(copies[0], copies[1], copies[2]);
       ++report.split_faces;
     }

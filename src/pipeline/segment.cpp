@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -259,7 +260,12 @@ int32_t compact_labels(std::vector<int32_t>& labels) {
   return static_cast<int32_t>(renumber.size());
 }
 
-Status read_labels(const std::string& path, size_t n_faces, std::vector<int32_t>& labels) {
+}  // namespace
+
+Result<std::vector<int32_t>> read_face_labels(const std::string& path, size_t n_faces) {
+  std::vector<int32_t> labels;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) return input_error(path + ": no such labels file");
   std::ifstream in(path);
   if (!in) return input_error(path + ": cannot open labels file");
   std::string line;
@@ -287,10 +293,8 @@ Status read_labels(const std::string& path, size_t n_faces, std::vector<int32_t>
   if (labels.size() != n_faces)
     return input_error(path + ": " + std::to_string(labels.size()) + " labels for a mesh of " +
                        std::to_string(n_faces) + " faces");
-  return {};
+  return labels;
 }
-
-}  // namespace
 
 int32_t split_disconnected_labels(const Mesh& mesh, std::vector<int32_t>& labels) {
   const FaceGraph g = build_face_graph(mesh);
@@ -312,10 +316,10 @@ Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& option
   switch (options.mode) {
     case SegmentMode::none:
       break;
-    case SegmentMode::labels:
-      labels.clear();
-      MM_RETURN_IF_ERROR(read_labels(options.labels_path, n, labels));
+    case SegmentMode::labels: {
+      MM_ASSIGN_OR_RETURN(labels, read_face_labels(options.labels_path, n));
       break;
+    }
     case SegmentMode::components:
       labels = connected_components(mesh, Connectivity::edge);
       merge_tiny_components(mesh, g, labels, min_faces);

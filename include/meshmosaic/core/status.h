@@ -16,6 +16,7 @@ enum class ErrorCode {
   bad_input = 2,  // unreadable, malformed or unsupported input file or value
   model = 3,      // model file missing, corrupt or not matching its config
   internal = 4,   // a bug or an environment failure (out of memory, write error)
+  interrupted = 130,  // stopped by SIGINT (Ctrl-C), the shell's convention 128 + 2
 };
 
 class [[nodiscard]] Status {

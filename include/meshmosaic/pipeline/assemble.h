@@ -1,6 +1,13 @@
 // Assembly of generated patches into one half-edge mesh (OpenMesh), spec/meshmosaic.md section 2,
-// step 4.8: merge near boundary vertices, drop duplicate faces, keep would-be non-manifold faces
-// by giving them their own vertices.
+// step 4.8: merge generated vertices into the assembled boundary vertices they stand for, drop
+// duplicate faces, keep would-be non-manifold faces by giving them their own vertices.
+//
+// Merge rule (docs/pipeline.md): every assembled vertex u carries a bound e(u) on how far it may
+// lie from the input surface point it reproduces (half its patch's cell diagonal plus that patch's
+// glue translation). A generated vertex g of a patch with cell size c (global units) stands for u
+// when both lie on an open boundary and |g - u| <= c*sqrt(3)/2 + e(u); pairs are matched one to
+// one, nearest first. This closes
+// every seam of the oracle self-test whatever the two patches' scales.
 #pragma once
 
 #include <cstdint>
@@ -27,10 +34,11 @@ class Assembler {
   Assembler(const Assembler&) = delete;
   Assembler& operator=(const Assembler&) = delete;
 
-  // Adds an indexed patch (global frame). Its vertices within `tolerance` of a vertex of the
-  // assembled faces `boundary_faces` merge into that vertex.
+  // Adds an indexed patch, in the global frame before its glue translation. Its open-boundary
+  // vertices matched to an open-boundary vertex of the assembled faces `boundary_faces` merge into
+  // it; all other vertices are added moved by `translation`. `cell_size`: one cell of the patch's 512^3 grid, in global units.
   AssembleReport add_patch(const Mesh& patch, int32_t patch_id, const std::vector<int32_t>& boundary_faces,
-                           double tolerance);
+                           double cell_size, const Vec3& translation);
 
   size_t n_faces() const;
   // The assembled mesh, faces in insertion order; face_patch()[f] is the patch of face f.

@@ -1,28 +1,78 @@
-// The main job behind `meshmosaic IN OUT`. Until the model lands this is a real pass-through of
-// the I/O path: read, clean, write.
+// The main job behind `meshmosaic IN OUT`: the local-to-global pipeline of spec/meshmosaic.md
+// section 2 (docs/pipeline.md explains every stage and decision).
 #pragma once
 
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
 #include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
 
 #include "meshmosaic/core/status.h"
+#include "meshmosaic/pipeline/generator.h"
+#include "meshmosaic/pipeline/segment.h"
 
 namespace mm {
 
 struct RunOptions {
   std::string input_path;
   std::string output_path;
-  int threads = 0;      // 0: OpenMP default (all cores)
-  bool quiet = false;   // no progress or summary on stderr
+  std::string model_path;         // .mmw; empty with oracle
+  bool oracle = false;            // self-test: tokenizer tokens instead of the network
+  std::string segment = "auto";   // auto | random | components | none | labels:FILE
+  int patch_faces = 2000;
+  int up_axis = 1;                // 0 x, 1 y, 2 z
+  double boundary_margin = 0.02;  // fraction of the shape's bounding-box diagonal
+  int max_patch_tokens = 20000;
+  int64_t max_faces = 0;          // 0: no limit
+  uint64_t seed = 0;
+  float temperature = 0.5f;
+  int retries = 2;
+  int threads = 0;                // 0: OpenMP default (all cores)
+  std::string report_path;        // JSON report, written atomically
+  std::string dump_dir;           // per-patch meshes and the label file
+  bool color_patches = false;     // PLY face colours per patch
+  bool quiet = false;
+  bool progress_tty = false;      // live progress line (stderr is a terminal)
+  const std::atomic<bool>* interrupt = nullptr;  // set by the app's SIGINT handler
 };
 
-struct RunSummary {
+struct PatchReport {
+  int32_t id = 0;
+  size_t input_faces = 0;
+  size_t boundary_faces = 0;
+  int prompt_tokens = 0;
+  size_t generated_tokens = 0;
+  size_t output_faces = 0;
+  std::string stop_reason;
+  int attempts = 0;
+  double displacement[3] = {0, 0, 0};
+  size_t merged_vertices = 0, duplicate_faces = 0, split_faces = 0;
+  double seconds = 0;
+  double tokens_per_second = 0;
+};
+
+struct RunReport {
+  std::vector<PatchReport> patches;
+  std::string generator;
   size_t input_vertices = 0, input_faces = 0;
   size_t output_vertices = 0, output_faces = 0;
-  size_t dropped_faces = 0;
+  size_t patches_total = 0, patches_generated = 0;
+  bool stopped_at_max_faces = false;
   size_t boundary_edges = 0, non_manifold_edges = 0;
+  double load_seconds = 0, segment_seconds = 0, sample_seconds = 0, generate_seconds = 0,
+         assemble_seconds = 0, write_seconds = 0, total_seconds = 0;
+  nlohmann::json to_json() const;
 };
 
-// Checks the output path before any work, so a bad path fails fast and no partial file is left.
-Result<RunSummary> run_meshmosaic(const RunOptions& options);
+// Builds the generator for a model file (set by the model module; empty until linked in).
+using GeneratorFactory = std::function<Result<std::unique_ptr<PatchGenerator>>(const std::string& model_path, int threads)>;
+
+// Checks every option and the output paths before any work, so a bad call fails fast and no
+// partial file is ever left behind.
+Result<RunReport> run_meshmosaic(const RunOptions& options, const GeneratorFactory& make_generator = {});
 
 }  // namespace mm

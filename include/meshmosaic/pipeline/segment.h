@@ -32,6 +32,10 @@ struct Segmentation {
 // `mesh` must be clean (no degenerate faces). Errors: labels file missing, malformed, wrong count.
 Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& options);
 
+// Reads per-face labels (one non-negative integer per line, blank lines ignored); the count must
+// equal n_faces. Errors name the file and the line.
+Result<std::vector<int32_t>> read_face_labels(const std::string& path, size_t n_faces);
+
 // Splits every label into its edge-connected pieces and renumbers labels in order of each
 // patch's lowest face index. Returns the number of patches.
 int32_t split_disconnected_labels(const Mesh& mesh, std::vector<int32_t>& labels);

@@ -1,0 +1,56 @@
+// What the pipeline asks of a model for one patch, and the two ways it can be answered: the
+// network (model-backed, see pipeline/model_generator.h) or the oracle self-test, which returns the
+// tokenizer's tokens of the patch's own input faces and so exercises every stage but the network.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "meshmosaic/core/status.h"
+#include "meshmosaic/mesh/mesh.h"
+#include "meshmosaic/tokenizer/vocab.h"
+
+namespace mm {
+
+enum class StopReason { eos, budget, decode_failure, interrupted };
+const char* stop_reason_name(StopReason reason);
+
+struct PatchRequest {
+  std::vector<float> local_points;   // (n_points, 6): x y z nx ny nz in the model's point frame
+  std::vector<float> global_points;  // (n_points, 6), or empty
+  std::vector<Token> boundary_tokens;
+  const Mesh* patch_local = nullptr;  // the patch's input faces in the local frame (oracle only)
+  uint64_t seed = 0;
+  float temperature = 0.5f;
+  int max_tokens = 0;                 // generated-token budget (EOS excluded)
+  const std::atomic<bool>* interrupt = nullptr;  // checked between tokens
+};
+
+struct PatchResult {
+  std::vector<Token> tokens;  // generated tokens only: no prompt, no BOS, no EOS
+  StopReason stop = StopReason::eos;
+  int prompt_tokens = 0;
+  double seconds = 0.0;       // wall time of this call (encoder + prefill + decoding)
+};
+
+class PatchGenerator {
+ public:
+  virtual ~PatchGenerator() = default;
+  virtual Result<PatchResult> generate(const PatchRequest& request) = 0;
+  // What the generator needs, so the pipeline can skip work it does not.
+  virtual int points_per_cloud() const = 0;       // 0: no point clouds
+  virtual bool wants_global_points() const = 0;
+  virtual bool global_points_in_patch_frame() const = 0;  // config `global_frame` == "patch"
+  virtual bool decode_swaps_xz() const = 0;       // DeepMesh's sample.py convention
+  virtual int max_boundary_faces() const = 0;
+  virtual std::string description() const = 0;
+};
+
+// Returns the tokenizer's tokens of request.patch_local (A.5 in the given frame), cut to the
+// budget. Needs no model.
+std::unique_ptr<PatchGenerator> make_oracle_generator();
+
+}  // namespace mm
