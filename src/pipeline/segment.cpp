@@ -35,6 +35,8 @@ namespace {
 constexpr double kCreaseWeight = 20.0;
 constexpr double kConcaveFactor = 2.0;
 constexpr int kLloydIterations = 3;
+// Edges bent by more than this (between face normals) bound the first-stage regions.
+constexpr double kSharpAngleDegrees = 40.0;
 
 double link_cost(const FaceGraph& g, int32_t f, const FaceLink& link) {
   const double distance = (g.centroids[f] - g.centroids[link.face]).norm();
@@ -72,6 +74,32 @@ int32_t label_pieces(const FaceGraph& g, const std::vector<int32_t>& labels, std
     ++count;
   }
   return count;
+}
+
+// Flood fill over links flatter than the sharp angle; regions numbered by lowest face.
+std::vector<int32_t> crease_regions(const FaceGraph& g) {
+  const double cos_sharp = std::cos(kSharpAngleDegrees * M_PI / 180.0);
+  std::vector<int32_t> labels(g.n_faces(), -1);
+  int32_t count = 0;
+  std::vector<int32_t> stack;
+  for (size_t start = 0; start < g.n_faces(); ++start) {
+    if (labels[start] >= 0) continue;
+    labels[start] = count;
+    stack.assign(1, static_cast<int32_t>(start));
+    while (!stack.empty()) {
+      const int32_t f = stack.back();
+      stack.pop_back();
+      for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k) {
+        const FaceLink& link = g.links[k];
+        if (labels[link.face] < 0 && link.cos_dihedral >= cos_sharp) {
+          labels[link.face] = count;
+          stack.push_back(link.face);
+        }
+      }
+    }
+    ++count;
+  }
+  return labels;
 }
 
 // Farthest point sampling over face centroids of `faces`; the first seed is `first`.
@@ -378,7 +406,10 @@ Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& option
       break;
     }
     case SegmentMode::automatic: {
-      labels = connected_components(mesh, Connectivity::edge);
+      // Regions bounded by creases first (flood fill that does not cross a sharp edge), slivers
+      // merged; then regions above the bound are split by crease-weighted growth.
+      labels = crease_regions(g);
+      merge_slivers(g, labels, min_faces, options.patch_faces);
       int32_t next_label = *std::max_element(labels.begin(), labels.end()) + 1;
       std::vector<double> distance(n);
       // Split every region above the bound, until none is left.
