@@ -76,20 +76,20 @@ Assembler::~Assembler() = default;
 
 size_t Assembler::n_faces() const { return impl_->mesh.n_faces(); }
 
-AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const std::vector<int32_t>& boundary_faces,
+AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const std::vector<int32_t>& seam_faces,
                                     double cell_size, const Vec3& translation) {
   AssembleReport report;
   HalfEdgeMesh& m = impl_->mesh;
   std::vector<double>& error_bound = impl_->error_bound;
   const double half_diagonal = 0.5 * std::sqrt(3.0) * cell_size;
 
-  // Candidate vertices to merge into: the corners of the boundary faces.
+  // Candidate vertices to merge into: the corners of the seam faces.
   PointList targets;
   std::vector<int32_t> target_vertex;
   double max_bound = 0;
   {
     std::vector<int32_t> seen;
-    for (int32_t f : boundary_faces)
+    for (int32_t f : seam_faces)
       for (const auto vh : m.fv_range(m.face_handle(f))) seen.push_back(vh.idx());
     std::sort(seen.begin(), seen.end());
     seen.erase(std::unique(seen.begin(), seen.end()), seen.end());

@@ -46,18 +46,25 @@ std::vector<int32_t> select_boundary_faces(const Mesh& generated, const Mesh& in
 
   std::vector<std::pair<double, int32_t>> candidates;  // (distance, generated face)
   std::vector<std::pair<uint32_t, double>> matches;
-  for (size_t g = 0; g < generated.faces.size(); ++g) {
-    const Face& t = generated.faces[g];
-    const Vec3 c = (generated.vertices[t[0]] + generated.vertices[t[1]] + generated.vertices[t[2]]) / 3.0;
-    if ((c - box.min).minCoeff() < -options.margin || (box.max - c).minCoeff() < -options.margin) continue;
+  const auto distance_to_patch = [&](const Vec3& q) {
     matches.clear();
-    tree.radiusSearch(c.data(), search * search, matches, nanoflann::SearchParams(32, 0, false));
+    tree.radiusSearch(q.data(), search * search, matches, nanoflann::SearchParams(32, 0, false));
     double best = INFINITY;
     for (const auto& [k, d2] : matches) {
       const Face& p = input.faces[patch_faces[k]];
-      const Vec3 q = closest_point_on_triangle(c, input.vertices[p[0]], input.vertices[p[1]], input.vertices[p[2]]);
-      best = std::min(best, (q - c).norm());
+      best = std::min(best, (closest_point_on_triangle(q, input.vertices[p[0]], input.vertices[p[1]], input.vertices[p[2]]) - q).norm());
     }
+    return best;
+  };
+  for (size_t g = 0; g < generated.faces.size(); ++g) {
+    const Face& t = generated.faces[g];
+    const Vec3 corners[3] = {generated.vertices[t[0]], generated.vertices[t[1]], generated.vertices[t[2]]};
+    const Vec3 c = (corners[0] + corners[1] + corners[2]) / 3.0;
+    if ((c - box.min).minCoeff() < -options.margin - reach || (box.max - c).minCoeff() < -options.margin - reach)
+      continue;
+    // Nearest of the centroid and the corners: large faces touching the patch count as near.
+    double best = distance_to_patch(c);
+    for (const Vec3& corner : corners) best = std::min(best, distance_to_patch(corner));
     if (best <= options.margin) candidates.push_back({best, static_cast<int32_t>(g)});
   }
   std::sort(candidates.begin(), candidates.end());

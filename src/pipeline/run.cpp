@@ -380,11 +380,12 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     stage = Clock::now();
     Mesh generated = decoded.mesh;
     for (Vec3& v : generated.vertices) v = to_local.invert(v);
-    // Seams exist only with patches that share an input edge with this one.
+    // Seams exist only with patches that share an input edge with this one: all their faces are
+    // candidates, whatever the boundary condition selected.
     std::vector<int32_t> seam_faces;
-    for (int32_t f : boundary)
+    for (size_t f = 0; f < assembler.face_patch().size(); ++f)
       if (std::binary_search(patch.neighbours.begin(), patch.neighbours.end(), assembler.face_patch()[f]))
-        seam_faces.push_back(f);
+        seam_faces.push_back(static_cast<int32_t>(f));
     const AssembleReport added =
         assembler.add_patch(generated, id, seam_faces, grid_extent / to_local.scale, displacement);
     for (int a = 0; a < 3; ++a) pr.displacement[a] = displacement[a] / to_shape.scale;

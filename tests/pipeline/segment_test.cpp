@@ -210,10 +210,11 @@ TEST(Boundary, NearestFirstWithinMarginAndCapped) {
     const Face& t = generated.faces[g];
     const Vec3 c = (generated.vertices[t[0]] + generated.vertices[t[1]] + generated.vertices[t[2]]) / 3.0;
     double best = 1e300;
-    for (int32_t f : target) {
-      const Face& p = mesh.faces[f];
-      best = std::min(best, (closest_point_on_triangle(c, mesh.vertices[p[0]], mesh.vertices[p[1]], mesh.vertices[p[2]]) - c).norm());
-    }
+    for (const Vec3& q : {c, generated.vertices[t[0]], generated.vertices[t[1]], generated.vertices[t[2]]})
+      for (int32_t f : target) {
+        const Face& p = mesh.faces[f];
+        best = std::min(best, (closest_point_on_triangle(q, mesh.vertices[p[0]], mesh.vertices[p[1]], mesh.vertices[p[2]]) - q).norm());
+      }
     return best;
   };
   std::vector<double> all(generated.n_faces());

@@ -14,8 +14,9 @@ struct BoundaryOptions {
   double margin = 0.0;  // absolute distance, in the frame of both meshes
 };
 
-// Faces of `generated` whose centroid lies within `margin` of the patch's input faces
-// (`input` faces `patch_faces`), nearest first (ties by face index), at most max_faces.
+// Faces of `generated` within `margin` of the patch's input faces (`input` faces `patch_faces`),
+// nearest first (ties by face index), at most max_faces. A face's distance is the smallest
+// distance of its centroid and its three corners to the patch surface.
 std::vector<int32_t> select_boundary_faces(const Mesh& generated, const Mesh& input,
                                            const std::vector<int32_t>& patch_faces,
                                            const BoundaryOptions& options);
