@@ -35,7 +35,7 @@ class Assembler {
   Assembler& operator=(const Assembler&) = delete;
 
   // Adds an indexed patch, in the global frame before its glue translation. Its open-boundary
-  // vertices matched to an open-boundary vertex of the assembled faces `boundary_faces` merge into
+  // vertices matched to an open-boundary vertex of the assembled faces `seam_faces` merge into
   // it; all other vertices are added moved by `translation`. `cell_size`: one cell of the patch's 512^3 grid, in global units.
   AssembleReport add_patch(const Mesh& patch, int32_t patch_id, const std::vector<int32_t>& seam_faces,
                            double cell_size, const Vec3& translation);
