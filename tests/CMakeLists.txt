@@ -31,10 +31,11 @@ foreach(test_dir ${MM_TEST_DIRS})
   endif()
 endforeach()
 
-# Benchmarks: tests/bench/*.cpp, one executable each, built but never run by ctest.
+# Benchmarks: tests/bench/<name>[_bench].cpp -> bench_<name>, built but never run by ctest.
 file(GLOB MM_BENCHES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
 foreach(bench ${MM_BENCHES})
   get_filename_component(bench_name ${bench} NAME_WE)
+  string(REGEX REPLACE "_bench$" "" bench_name ${bench_name})
   add_executable(bench_${bench_name} ${bench})
   target_link_libraries(bench_${bench_name} PRIVATE meshmosaic_core)
   target_compile_definitions(bench_${bench_name} PRIVATE MM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
