@@ -1,5 +1,9 @@
 #include "meshmosaic/pipeline/assemble.h"
 
+// OpenMesh's VectorT leaves its coordinates uninitialised by design, and its property vectors
+// copy such values when they grow; GCC 12 flags that (inside OpenMesh) in sanitizer builds.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 #include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
 #include <OpenMesh/Core/System/omstream.hh>
 #include <nanoflann.hpp>
