@@ -5,6 +5,8 @@
 #include <numeric>
 #include <queue>
 
+#include <Eigen/Geometry>
+
 #include "meshmosaic/tokenizer/quantize.h"
 
 namespace mm {

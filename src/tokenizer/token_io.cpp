@@ -87,13 +87,23 @@ std::string format_tokens(std::span<const Token> tokens) {
   return s;
 }
 
+Status check_token_output_path(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (path.empty()) return input_error("empty output path");
+  const fs::path target(path);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  if (!fs::is_directory(dir, ec)) return input_error(path + ": output directory does not exist");
+  if (fs::is_directory(target, ec)) return input_error(path + ": is a directory");
+  if (::access(dir.c_str(), W_OK) != 0) return input_error(path + ": output directory is not writable");
+  return Status::ok_status();
+}
+
 Status write_tokens(const std::string& path, std::span<const Token> tokens) {
   namespace fs = std::filesystem;
   std::error_code ec;
+  MM_RETURN_IF_ERROR(check_token_output_path(path));
   const fs::path target(path);
-  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  if (!fs::is_directory(dir, ec)) return input_error(path + ": directory does not exist");
-  if (fs::is_directory(target, ec)) return input_error(path + ": is a directory");
   const std::string tmp = path + ".tmp-" + std::to_string(static_cast<unsigned long>(::getpid()));
   const std::string text = format_tokens(tokens);
   {
