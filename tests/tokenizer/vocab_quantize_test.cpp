@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "meshmosaic/core/random.h"
+#include "meshmosaic/model/config.h"
 #include "meshmosaic/tokenizer/tokenizer.h"
 
 namespace mm {
@@ -35,6 +36,17 @@ TEST(Vocab, RangesAndTypes) {
   EXPECT_EQ(vocab::token_type(4738), TokenType::invalid);
   EXPECT_EQ(vocab::token_type(-1), TokenType::invalid);
   EXPECT_STREQ(vocab::token_type_name(TokenType::fan_patch), "fan patch");
+}
+
+TEST(Vocab, ModelConfigDefaultsAgree) {
+  const VocabConfig v;
+  EXPECT_EQ(v.n_patch, vocab::patch_end - vocab::patch_begin);
+  EXPECT_EQ(v.n_block, vocab::block_end - vocab::block_begin);
+  EXPECT_EQ(v.n_offset, vocab::offset_end - vocab::offset_begin);
+  EXPECT_EQ(v.bos, vocab::bos);
+  EXPECT_EQ(v.eos, vocab::eos);
+  EXPECT_EQ(v.quant_levels, vocab::quant_levels);
+  EXPECT_EQ(DecoderConfig().vocab_size, vocab::vocab_size);
 }
 
 TEST(Vocab, TetrahedronVertexTokens) {
