@@ -4,7 +4,10 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
+
+#include <nlohmann/json_fwd.hpp>
 
 #include "meshmosaic/core/status.h"
 
@@ -81,6 +84,74 @@ struct ModelConfig {
     const int n_cond = encoder.n_latents + 1;
     return n_cond + (extensions.global_condition ? n_cond : 0) + (extensions.boundary_gru ? 1 : 0);
   }
+  int n_levels() const { return static_cast<int>(decoder.levels.size()); }
+  int n_blocks() const;  // decoder blocks over all levels (21 for DeepMesh)
 };
+
+// ---- presets --------------------------------------------------------------------------------
+
+// "tiny" (< 1 MB in f32, for unit tests: window 90 / slide 45), "small" (a few million
+// parameters), "deepmesh-0.5b" (exactly DeepMesh's shapes). Extensions are off in every preset.
+std::vector<std::string> preset_names();
+Result<ModelConfig> preset_config(std::string_view name);
+
+// The GRU width used when an extension is switched on without an explicit size: n_embd / 2.
+int default_gru_hidden(const ModelConfig& config);
+
+// ---- validation ----------------------------------------------------------------------------
+
+// Checks every size for consistency (n_embd = n_head * head_size, even head sizes for RoPE,
+// hourglass shape, window/slide multiples of the total shortening, vocabulary layout, extension
+// sizes) and against generous upper bounds, so that nothing downstream allocates from an absurd
+// value. The message names the offending field, e.g. "decoder.head_size: 127 must be even".
+Status validate_config(const ModelConfig& config);
+
+// ---- JSON mapping (the "config" object of the .mmw header, see weights-format/SPEC.md) -----
+
+void config_to_json(const ModelConfig& config, nlohmann::json& out);
+std::string config_to_json_text(const ModelConfig& config, int indent = 2);
+// Reads and validates. Required keys missing or of the wrong type are errors naming the key;
+// unknown keys are ignored; the optional "extensions" keys default to off.
+Result<ModelConfig> config_from_json(const nlohmann::json& in);
+Result<ModelConfig> config_from_json_text(std::string_view text);
+
+// ---- tensor naming ---------------------------------------------------------------------------
+
+// What a tensor is for; the random initialiser and the `info` table use it.
+enum class TensorRole {
+  embedding,           // (vocab, C) token embedding
+  linear,              // (out, in) Linear weight whose output feeds further computation
+  residual_out,        // (out, in) Linear weight whose output is added to a residual stream
+  lm_head,             // (vocab, C)
+  bias,                // Linear bias
+  norm_weight,         // RMSNorm / LayerNorm scale
+  norm_bias,           // LayerNorm shift
+  latent_query,        // (n_latents + 1, width) learned encoder queries
+  gru_weight,          // GRU weight_ih / weight_hh, rows in gate order r, z, n
+  gru_bias,            // GRU bias_ih / bias_hh
+  extension_out,       // (C, in) output projection of a MeshMosaic extension (zero in training)
+  extension_out_bias,  // (C) its bias
+};
+const char* tensor_role_name(TensorRole role);
+
+struct TensorSpec {
+  std::string name;
+  std::vector<int64_t> shape;  // outer to inner (PyTorch order); Linear weights (out, in)
+  TensorRole role = TensorRole::linear;
+  int64_t numel() const;
+};
+
+// Name prefix of hourglass level `level` (0 = outermost): "transformer.h", then
+// "transformer.h.hourglass", "transformer.h.hourglass.hourglass", ...
+std::string hourglass_prefix(int level);
+// Prefix of one decoder block, e.g. "transformer.h.hourglass.post_layer.2".
+std::string decoder_block_prefix(int level, bool post, int index);
+// "conditioner.point_encoder.model.shape_model.encoder"
+extern const char* const kEncoderPrefix;
+
+// Every tensor a model with this (valid) config has, in file order: DeepMesh's used tensors
+// (key names as in its checkpoint), then the extension tensors whose flags are on.
+std::vector<TensorSpec> expected_tensors(const ModelConfig& config);
+int64_t parameter_count(const ModelConfig& config);
 
 }  // namespace mm
