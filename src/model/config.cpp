@@ -279,6 +279,28 @@ Result<ModelConfig> preset_config(std::string_view name) {
 
 int default_gru_hidden(const ModelConfig& config) { return config.decoder.n_embd / 2 > 0 ? config.decoder.n_embd / 2 : 1; }
 
+Status enable_extensions(ModelConfig& config, std::string_view list, int gru_hidden) {
+  if (list.empty() || list == "none") return {};
+  size_t start = 0;
+  while (start <= list.size()) {
+    const size_t comma = list.find(',', start);
+    const std::string_view item = list.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start);
+    if (item == "gru") {
+      config.extensions.boundary_gru = true;
+      config.extensions.gru_hidden = gru_hidden > 0 ? gru_hidden : default_gru_hidden(config);
+    } else if (item == "global") {
+      config.extensions.global_condition = true;
+    } else if (item == "prefix") {
+      config.extensions.boundary_prefix = true;
+    } else {
+      return usage_error("unknown extension '" + std::string(item) + "' (known: gru, global, prefix)");
+    }
+    if (comma == std::string_view::npos) break;
+    start = comma + 1;
+  }
+  return {};
+}
+
 // ---- validation ----------------------------------------------------------------------------
 
 Status validate_config(const ModelConfig& c) {

@@ -98,6 +98,11 @@ Result<ModelConfig> preset_config(std::string_view name);
 // The GRU width used when an extension is switched on without an explicit size: n_embd / 2.
 int default_gru_hidden(const ModelConfig& config);
 
+// Switches extensions on from a comma-separated list of "gru", "global", "prefix" (or "none" /
+// empty for none; order and repeats do not matter). `gru_hidden` 0 means default_gru_hidden().
+// Error (usage) names an unknown item.
+Status enable_extensions(ModelConfig& config, std::string_view list, int gru_hidden = 0);
+
 // ---- validation ----------------------------------------------------------------------------
 
 // Checks every size for consistency (n_embd = n_head * head_size, even head sizes for RoPE,

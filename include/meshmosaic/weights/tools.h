@@ -1,0 +1,32 @@
+// What `meshmosaic-weights info | dump | verify` print and write, as library functions.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "meshmosaic/core/status.h"
+#include "meshmosaic/weights/weights.h"
+
+namespace mm {
+
+// Human-readable: the config, the provenance and a table (name, dtype, shape, bytes, offset).
+std::string weights_info_text(const Weights& weights);
+// Machine-readable: {"file", "file_size", "version", "alignment", "parameters", "config",
+// "provenance", "tensors": [{"name", "dtype", "shape", "offset", "size", "role"}]}.
+std::string weights_info_json(const Weights& weights);
+
+// Writes every tensor's values converted to little-endian f32, in file order, back to back
+// (numel * 4 bytes each, no padding) to `path` (through a temporary file).
+Status dump_weights_f32(const Weights& weights, const std::string& path);
+
+// Reads every value (so it touches the whole file) and counts NaN and infinite values.
+struct TensorValueStats {
+  std::string name;
+  int64_t n_nan = 0;
+  int64_t n_inf = 0;
+  double max_abs = 0.0;  // over the finite values
+};
+std::vector<TensorValueStats> scan_weight_values(const Weights& weights);
+
+}  // namespace mm
