@@ -19,7 +19,7 @@ namespace {
 using json = nlohmann::json;
 
 constexpr int kMaxJsonDepth = 16;
-constexpr size_t kMaxJsonValues = 4u << 20;  // DOM nodes: bounds the parser's memory
+constexpr size_t kMaxJsonValues = 1u << 20;  // DOM nodes: bounds the parser's memory (a model has ~10 per tensor)
 constexpr size_t kMaxNameBytes = 256;
 constexpr size_t kMaxRank = 4;
 constexpr int64_t kMaxDim = int64_t{1} << 40;
