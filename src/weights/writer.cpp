@@ -131,7 +131,10 @@ Result<MmwWriter> MmwWriter::create(const std::string& path, const ModelConfig& 
   if (impl->file == nullptr) {
     const int err = errno;
     impl->tmp_path.clear();  // nothing to remove
-    return internal_error(path + ": cannot create: " + std::strerror(err));
+    // A path that cannot name a new file is the caller's mistake; anything else is the system's.
+    const bool bad_path = err == ENOENT || err == ENOTDIR || err == EACCES || err == EISDIR || err == EROFS;
+    const std::string what = path + ": cannot create: " + std::strerror(err);
+    return bad_path ? usage_error(what) : internal_error(what);
   }
   std::setvbuf(impl->file, nullptr, _IOFBF, 1 << 20);
   impl->tensors = std::move(tensors);

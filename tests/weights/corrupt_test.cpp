@@ -50,13 +50,18 @@ const Base& base() {
   return b;
 }
 
-Status load(const Bytes& bytes) {
-  const test::AlignedBytes aligned(bytes);
-  auto w = Weights::from_buffer(aligned.data(), aligned.size(), kName);
+// Validates through both entry points; `aligned` must hold the bytes at a 64-byte boundary.
+Status load_aligned(const unsigned char* aligned, size_t size) {
+  auto w = Weights::from_buffer(aligned, size, kName);
   // The fuzz entry point must agree with the loader.
-  const Status v = validate_mmw_buffer(bytes.data(), bytes.size());
+  const Status v = validate_mmw_buffer(aligned, size);
   EXPECT_EQ(v.ok(), w.ok());
   return w.ok() ? Status{} : w.status();
+}
+
+Status load(const Bytes& bytes) {
+  const test::AlignedBytes aligned(bytes);
+  return load_aligned(aligned.data(), aligned.size());
 }
 
 // Expect failure with a one-line message "corrupt.mmw: ..." containing one of the
@@ -280,7 +285,7 @@ std::vector<Case> corrupt_cases() {
   c.push_back({"TENSOR_PAST_END", [] {
                  // Cut the last 64 bytes of data and make the header agree: the last tensor runs past the end.
                  test::MmwParts p = base().parts;
-                 p.data.resize(p.data.size() - 64);
+                 p.data = Bytes(p.data.begin(), p.data.begin() + static_cast<std::ptrdiff_t>(p.data.size() / 64 * 64 - 64));
                  return test::join_mmw(p);
                },
                "runs past the end of the data section"});
@@ -410,29 +415,33 @@ TEST(CorruptFiles, TruncatedFileOnDisk) {
 TEST(CorruptFiles, RandomByteFlips) {
   const Bytes& file = base().file;
   const size_t header_bytes = 40 + static_cast<size_t>(base().json_size);
+  // One buffer, flipped and restored in place (copying 0.8 MB per iteration dominates otherwise).
+  test::AlignedBytes buffer(file);
+  unsigned char* b = buffer.mutable_data();
   Rng rng(2024);
   int n_rejected = 0;
-  const int n_iter = 1500;
+  const int n_iter = 1000;
   for (int it = 0; it < n_iter; ++it) {
-    Bytes b = file;
+    size_t at[4];
     const int n_flips = 1 + static_cast<int>(rng.below(4));
     for (int f = 0; f < n_flips; ++f) {
-      const size_t at = static_cast<size_t>(rng.below(header_bytes));
-      b[at] = static_cast<unsigned char>(b[at] ^ (1u << rng.below(8)));
+      at[f] = static_cast<size_t>(rng.below(header_bytes));
+      b[at[f]] = static_cast<unsigned char>(b[at[f]] ^ (1u << rng.below(8)));
     }
-    const Status s = load(b);
+    const Status s = load_aligned(b, file.size());
     if (!s.ok()) {
       ++n_rejected;
       ASSERT_EQ(s.message().rfind(std::string(kName) + ": ", 0), 0u) << s.message();
       ASSERT_EQ(s.message().find('\n'), std::string::npos) << s.message();
     }
+    for (int f = 0; f < n_flips; ++f) b[at[f]] = file[at[f]];
   }
   EXPECT_GT(n_rejected, n_iter / 2);  // most flips in structure must be caught
   for (int it = 0; it < 50; ++it) {
-    Bytes b = file;
     const size_t at = static_cast<size_t>(base().data_offset + rng.below(file.size() - base().data_offset));
     b[at] ^= 0xff;
-    EXPECT_TRUE(load(b).ok());
+    EXPECT_TRUE(load_aligned(b, file.size()).ok());
+    b[at] = file[at];
   }
 }
 

@@ -47,6 +47,7 @@ class AlignedBytes {
     if (n) std::memcpy(data_.get(), p, n);
   }
   const unsigned char* data() const { return data_.get(); }
+  unsigned char* mutable_data() { return data_.get(); }
   size_t size() const { return size_; }
 
  private:

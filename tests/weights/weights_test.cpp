@@ -285,6 +285,7 @@ TEST(WeightsWriter, ErrorsLeaveNoFile) {
   const std::string in_missing_dir = dir.file("no/such/dir/x.mmw");
   const Status s = write_random_weights(in_missing_dir, c, {}, DType::f32, "{}");
   ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.code(), ErrorCode::usage);
   EXPECT_NE(s.message().find(in_missing_dir), std::string::npos);
   EXPECT_FALSE(write_random_weights(dir.file("p.mmw"), c, {}, DType::f32, "[1]").ok());  // provenance must be an object
   EXPECT_FALSE(std::filesystem::exists(dir.file("p.mmw")));

@@ -33,7 +33,8 @@ inline constexpr size_t kMmwFixedHeaderBytes = 40;
 inline constexpr uint64_t kMmwMaxJsonBytes = 16u << 20;  // 16 MiB
 inline constexpr unsigned char kMmwMagic[8] = {0x4D, 0x4D, 0x57, 0x00, 0x0D, 0x0A, 0x1A, 0x0A};
 
-// One tensor of a validated file.
+// One tensor of a validated file. A view (its data, name and shape) stays valid as long as any
+// copy of the Weights it came from lives; Weights copies are cheap and share one mapping.
 struct TensorView {
   std::string_view name;
   DType dtype = DType::f32;
@@ -70,7 +71,7 @@ class Weights {
   uint32_t version() const;
   uint32_t alignment() const;
   const std::string& provenance_json() const;  // the "provenance" object, serialised
-  const std::vector<TensorView>& tensors() const;  // file order = expected_tensors(config()) order
+  const std::vector<TensorView>& tensors() const;  // file order (writers use the expected_tensors order)
 
   // nullptr when absent.
   const TensorView* find(std::string_view name) const;
