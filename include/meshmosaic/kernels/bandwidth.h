@@ -1,0 +1,13 @@
+// Memory read bandwidth, measured the way a memory-bound kernel reads: vectorised loads, several
+// independent accumulators, all threads, a buffer far larger than the caches. The decoder's
+// roofline (bytes read per token / this bandwidth) is computed against this figure.
+#pragma once
+
+#include <cstddef>
+
+namespace mm::kernels {
+
+// Bytes per second; best of `reps` passes over a buffer of `bytes` (first touched in parallel).
+double measure_read_bandwidth(size_t bytes, int n_threads, int reps = 5);
+
+}  // namespace mm::kernels

@@ -1,0 +1,112 @@
+// CPU kernels of the inference engine: matrix products, norms, RoPE, softmax, activations,
+// attention. f32 everywhere.
+//
+// Conventions (stated once, used by every kernel):
+// - Matrices are row-major, last index fastest; shapes are written outer-to-inner, e.g. (m, k).
+// - A Linear weight is stored (out, in) as in PyTorch, so `linear` computes y = x · wᵀ + b.
+//   Weights are read in place (from the mmap); the GEMM packs panels on the fly.
+// - Every kernel that takes `n_threads` opens its own OpenMP parallel region. Work is split so that
+//   each output element is computed by exactly one thread in a fixed order: results are bitwise
+//   identical for any thread count.
+// - The instruction set (AVX-512, AVX2+FMA or portable C++) is chosen at run time from what the CPU
+//   supports; `set_isa` lets tests and benchmarks force a lower one. The scalar references the
+//   optimised kernels are tested against live in reference.h.
+#pragma once
+
+#include <cstdint>
+
+namespace mm::kernels {
+
+enum class Isa { portable = 0, avx2 = 1, avx512 = 2 };
+
+// The best instruction set this CPU and build support.
+Isa best_isa();
+// The instruction set the kernels use now (best_isa() unless set_isa lowered it).
+Isa active_isa();
+// Forces an instruction set (clamped to best_isa()). Not thread-safe; call before computing.
+void set_isa(Isa isa);
+const char* isa_name(Isa isa);
+
+// ---- matrix products ------------------------------------------------------------------------------
+
+// y (m, n) = x (m, k) · wᵀ + bias, with w (n, k) [a Linear weight] and bias (n) or null.
+// Row strides ldx, ldw, ldy are in elements. With `accumulate`, y += x · wᵀ + bias instead.
+// m == 1 goes to `matvec`; otherwise a packed, cache-blocked GEMM.
+void linear(const float* x, int64_t ldx, const float* w, int64_t ldw, const float* bias, float* y,
+            int64_t ldy, int m, int n, int k, int n_threads, bool accumulate = false);
+
+// y (n) = w (n, k) · x (k) + bias. Memory-bound: streams w once, parallel over rows.
+void matvec(const float* w, int64_t ldw, const float* x, const float* bias, float* y, int n, int k,
+            int n_threads, bool accumulate = false);
+
+// Fused SwiGLU of one vector: h (n) = SiLU(w1 · x) ⊙ (w2 · x), w1 and w2 (n, k).
+void matvec_swiglu(const float* w1, const float* w2, int64_t ldw, const float* x, float* h, int n,
+                   int k, int n_threads);
+
+// Single-threaded GEMMs for use inside a caller's parallel region (one call per thread).
+// c (m, n) [+]= a (m, k) · bᵀ with b (n, k)            ["nt": b is a Linear weight / key matrix]
+void gemm_nt_serial(const float* a, int64_t lda, const float* b, int64_t ldb, const float* bias,
+                    float* c, int64_t ldc, int m, int n, int k, bool accumulate);
+// c (m, n) [+]= a (m, k) · b with b (k, n)              ["nn": b is a value matrix]
+void gemm_nn_serial(const float* a, int64_t lda, const float* b, int64_t ldb, float* c, int64_t ldc,
+                    int m, int n, int k, bool accumulate);
+
+// ---- row-wise ops (x, y: (m, n) with row stride n; in place allowed) -------------------------------
+
+// y = x / sqrt(mean(x²) + eps) · weight
+void rmsnorm(const float* x, const float* weight, float* y, int m, int n, float eps, int n_threads);
+// y = (x − mean) / sqrt(var + eps) · weight + bias, biased variance
+void layernorm(const float* x, const float* weight, const float* bias, float* y, int m, int n,
+               float eps, int n_threads);
+// In-place softmax of one row of n values.
+void softmax(float* x, int n);
+// In place over n values.
+void silu(float* x, int64_t n);
+void gelu(float* x, int64_t n);  // exact (erf) form
+// h = SiLU(a) ⊙ b over n values (h may alias a).
+void silu_mul(const float* a, const float* b, float* h, int64_t n);
+// y += x over n values.
+void add(float* y, const float* x, int64_t n);
+
+// exp of n values (vectorised, |relative error| < 2e-7 on the softmax range).
+void exp_inplace(float* x, int64_t n);
+
+// ---- RoPE ---------------------------------------------------------------------------------------------
+
+// cos/sin tables for one position, GPT-NeoX "rotate halves" over `dim` features:
+// angle_i = float(pos) · theta_i, theta_i = float(1 / base^(2i/dim)), i < dim/2, cos/sin evaluated in
+// double and rounded to float (then to bfloat16 if `round_bf16`). cos_out, sin_out: (dim/2).
+void rope_table(int64_t pos, int dim, float base, bool round_bf16, float* cos_out, float* sin_out);
+// Rotates one head vector x (dim) in place: x1 = x[:dim/2], x2 = x[dim/2:],
+// out = [x1·cos − x2·sin, x1·sin + x2·cos].
+void rope_apply(float* x, int dim, const float* cos_t, const float* sin_t);
+
+// Rounds a float to the nearest bfloat16 (ties to even), returned as float.
+float round_bf16(float x);
+
+// ---- attention ----------------------------------------------------------------------------------------
+
+// Multi-head scaled dot-product attention over strided layouts, so interleaved q/k/v projections
+// (lit-gpt, Michelangelo) and per-head caches are read in place:
+//   q(i, h) = q + i·q_row + h·q_head  (head_dim values), same for k, v, out.
+// Query i attends to keys j < n_kv when not causal, to j ≤ i + (n_kv − n_q) when causal
+// (bottom-right aligned: the last query sees every key).
+struct AttentionArgs {
+  int n_q = 0;
+  int n_kv = 0;
+  int n_head = 0;
+  int head_dim = 0;
+  float scale = 1.0f;
+  bool causal = false;
+  const float* q = nullptr;
+  int64_t q_row = 0, q_head = 0;
+  const float* k = nullptr;
+  int64_t k_row = 0, k_head = 0;
+  const float* v = nullptr;
+  int64_t v_row = 0, v_head = 0;
+  float* out = nullptr;
+  int64_t out_row = 0, out_head = 0;
+};
+void attention(const AttentionArgs& args, int n_threads);
+
+}  // namespace mm::kernels

@@ -1,0 +1,24 @@
+// Plain scalar reference kernels: the obvious loops, sums in double. The optimised kernels in
+// kernels.h are tested against these; nothing in the engine calls them.
+#pragma once
+
+#include <cstdint>
+
+#include "meshmosaic/kernels/kernels.h"
+
+namespace mm::kernels::ref {
+
+// y (m, n) = x (m, k) · wᵀ + bias, w (n, k), contiguous rows.
+void linear(const float* x, const float* w, const float* bias, float* y, int m, int n, int k);
+// c (m, n) = a (m, k) · b, b (k, n).
+void gemm_nn(const float* a, const float* b, float* c, int m, int n, int k);
+void rmsnorm(const float* x, const float* weight, float* y, int m, int n, float eps);
+void layernorm(const float* x, const float* weight, const float* bias, float* y, int m, int n,
+               float eps);
+void softmax(float* x, int n);
+void silu(float* x, int64_t n);
+void gelu(float* x, int64_t n);
+void rope_apply(float* x, int dim, const float* cos_t, const float* sin_t);
+void attention(const AttentionArgs& args);
+
+}  // namespace mm::kernels::ref

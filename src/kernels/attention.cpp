@@ -1,0 +1,166 @@
+// Multi-head attention over strided q/k/v layouts.
+//
+// Few queries (decoding): one task per (head, query): scores by dot products over the visible keys,
+// softmax, weighted sum of values. Many queries (prefill, encoder): one task per (head, block of
+// kQueryBlock queries): S = Q Kᵀ and O = P V with the packed GEMM, softmax row by row in between.
+// Each task is computed by one thread, so results do not depend on the thread count.
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "internal.h"
+
+namespace mm::kernels {
+
+namespace {
+
+constexpr int kQueryBlock = 60;    // multiple of the GEMM MR (12 and 6)
+constexpr int kSmallQueries = 8;   // below this, the per-query path
+enum ScratchSlotId { kSlotScores = 2 };
+
+// out (dim) = Σ_j p[j] · v(j, :), v row stride v_row.
+MM_TARGET_AVX512 void weighted_sum_avx512(const float* p, const float* v, int64_t v_row, int n,
+                                          int dim, float* out) {
+  int d0 = 0;
+  for (; d0 + 64 <= dim; d0 += 64) {
+    __m512 acc0 = _mm512_setzero_ps(), acc1 = _mm512_setzero_ps();
+    __m512 acc2 = _mm512_setzero_ps(), acc3 = _mm512_setzero_ps();
+    const float* vj = v + d0;
+    for (int j = 0; j < n; ++j, vj += v_row) {
+      const __m512 pj = _mm512_set1_ps(p[j]);
+      acc0 = _mm512_fmadd_ps(pj, _mm512_loadu_ps(vj), acc0);
+      acc1 = _mm512_fmadd_ps(pj, _mm512_loadu_ps(vj + 16), acc1);
+      acc2 = _mm512_fmadd_ps(pj, _mm512_loadu_ps(vj + 32), acc2);
+      acc3 = _mm512_fmadd_ps(pj, _mm512_loadu_ps(vj + 48), acc3);
+    }
+    _mm512_storeu_ps(out + d0, acc0);
+    _mm512_storeu_ps(out + d0 + 16, acc1);
+    _mm512_storeu_ps(out + d0 + 32, acc2);
+    _mm512_storeu_ps(out + d0 + 48, acc3);
+  }
+  for (; d0 < dim; d0 += 16) {
+    const __mmask16 mask = static_cast<__mmask16>(dim - d0 >= 16 ? 0xffffu : (1u << (dim - d0)) - 1u);
+    __m512 acc = _mm512_setzero_ps();
+    const float* vj = v + d0;
+    for (int j = 0; j < n; ++j, vj += v_row) {
+      acc = _mm512_fmadd_ps(_mm512_set1_ps(p[j]), _mm512_maskz_loadu_ps(mask, vj), acc);
+    }
+    _mm512_mask_storeu_ps(out + d0, mask, acc);
+  }
+}
+
+MM_TARGET_AVX2 void weighted_sum_avx2(const float* p, const float* v, int64_t v_row, int n, int dim,
+                                      float* out) {
+  int d0 = 0;
+  for (; d0 + 32 <= dim; d0 += 32) {
+    __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
+    __m256 acc2 = _mm256_setzero_ps(), acc3 = _mm256_setzero_ps();
+    const float* vj = v + d0;
+    for (int j = 0; j < n; ++j, vj += v_row) {
+      const __m256 pj = _mm256_set1_ps(p[j]);
+      acc0 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj), acc0);
+      acc1 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 8), acc1);
+      acc2 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 16), acc2);
+      acc3 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 24), acc3);
+    }
+    _mm256_storeu_ps(out + d0, acc0);
+    _mm256_storeu_ps(out + d0 + 8, acc1);
+    _mm256_storeu_ps(out + d0 + 16, acc2);
+    _mm256_storeu_ps(out + d0 + 24, acc3);
+  }
+  for (; d0 < dim; ++d0) {
+    float acc = 0.0f;
+    for (int j = 0; j < n; ++j) acc += p[j] * v[j * v_row + d0];
+    out[d0] = acc;
+  }
+}
+
+void weighted_sum(const float* p, const float* v, int64_t v_row, int n, int dim, float* out) {
+  switch (active_isa()) {
+    case Isa::avx512: weighted_sum_avx512(p, v, v_row, n, dim, out); return;
+    case Isa::avx2: weighted_sum_avx2(p, v, v_row, n, dim, out); return;
+    case Isa::portable: break;
+  }
+  for (int d = 0; d < dim; ++d) out[d] = 0.0f;
+  for (int j = 0; j < n; ++j) {
+    const float pj = p[j];
+    const float* vj = v + j * v_row;
+    for (int d = 0; d < dim; ++d) out[d] += pj * vj[d];
+  }
+}
+
+inline int visible_keys(const AttentionArgs& a, int i) {
+  return a.causal ? std::min(a.n_kv, i + (a.n_kv - a.n_q) + 1) : a.n_kv;
+}
+
+void attend_one(const AttentionArgs& a, int h, int i, float* scores) {
+  const int n_vis = visible_keys(a, i);
+  const float* q = a.q + i * a.q_row + h * a.q_head;
+  float* o = a.out + i * a.out_row + h * a.out_head;
+  if (n_vis <= 0) {
+    std::memset(o, 0, sizeof(float) * a.head_dim);
+    return;
+  }
+  detail::dot_rows(a.k + h * a.k_head, a.k_row, q, a.head_dim, n_vis, scores);
+  for (int j = 0; j < n_vis; ++j) scores[j] *= a.scale;
+  softmax(scores, n_vis);
+  weighted_sum(scores, a.v + h * a.v_head, a.v_row, n_vis, a.head_dim, o);
+}
+
+void attend_block(const AttentionArgs& a, int h, int i0, int bq, float* scores) {
+  const int n_vis_max = visible_keys(a, i0 + bq - 1);
+  float* o = a.out + i0 * a.out_row + h * a.out_head;
+  if (n_vis_max <= 0) {
+    for (int r = 0; r < bq; ++r) std::memset(o + r * a.out_row, 0, sizeof(float) * a.head_dim);
+    return;
+  }
+  // scores (bq, n_vis_max) = Q (bq, d) · K (n_vis_max, d)ᵀ
+  gemm_nt_serial(a.q + i0 * a.q_row + h * a.q_head, a.q_row, a.k + h * a.k_head, a.k_row, nullptr,
+                 scores, n_vis_max, bq, n_vis_max, a.head_dim, false);
+  for (int r = 0; r < bq; ++r) {
+    float* s = scores + int64_t(r) * n_vis_max;
+    const int n_vis = visible_keys(a, i0 + r);
+    for (int j = 0; j < n_vis; ++j) s[j] *= a.scale;
+    if (n_vis > 0) softmax(s, n_vis);
+    for (int j = std::max(n_vis, 0); j < n_vis_max; ++j) s[j] = 0.0f;
+  }
+  // out (bq, d) = P (bq, n_vis_max) · V (n_vis_max, d)
+  gemm_nn_serial(scores, n_vis_max, a.v + h * a.v_head, a.v_row, o, a.out_row, bq, a.head_dim,
+                 n_vis_max, false);
+}
+
+}  // namespace
+
+void attention(const AttentionArgs& a, int n_threads) {
+  if (a.n_q <= 0 || a.n_head <= 0) return;
+  if (a.n_q < kSmallQueries) {
+    const int n_tasks = a.n_head * a.n_q;
+    const int nt = std::max(1, std::min(n_threads, n_tasks));
+#pragma omp parallel num_threads(nt)
+    {
+      float* scores = detail::thread_scratch(kSlotScores, size_t(std::max(a.n_kv, 1)));
+#pragma omp for schedule(static)
+      for (int t = 0; t < n_tasks; ++t) attend_one(a, t / a.n_q, t % a.n_q, scores);
+    }
+    return;
+  }
+  const int n_blocks = (a.n_q + kQueryBlock - 1) / kQueryBlock;
+  const int n_tasks = a.n_head * n_blocks;
+  const int nt = std::max(1, std::min(n_threads, n_tasks));
+#pragma omp parallel num_threads(nt)
+  {
+    float* scores = detail::thread_scratch(kSlotScores, size_t(kQueryBlock) * std::max(a.n_kv, 1));
+    // Later query blocks see more keys under the causal mask: hand tasks out dynamically.
+#pragma omp for schedule(dynamic, 1)
+    for (int t = 0; t < n_tasks; ++t) {
+      const int h = t % a.n_head;
+      const int b = n_blocks - 1 - t / a.n_head;  // heaviest blocks first
+      const int i0 = b * kQueryBlock;
+      attend_block(a, h, i0, std::min(kQueryBlock, a.n_q - i0), scores);
+    }
+  }
+}
+
+}  // namespace mm::kernels

@@ -1,0 +1,443 @@
+// Packed, cache-blocked GEMM (BLIS loop order) and the memory-bound matrix-vector products.
+//
+// c (m, n) = a (m, k) · B, with B either bᵀ for b (n, k) ["nt", Linear weights, keys] or b (k, n)
+// ["nn", values]. Loops: jc over NC columns → pc over KC of k → pack B (kc, nc) into NR-wide
+// panels → ic over MC rows → pack A (mc, kc) into MR-tall panels → micro-kernel MR×NR in registers.
+// Every element c(i, j) is summed in the same order (k chunks in order, FMAs in k order inside a
+// chunk, bias last) whatever the tile it falls in, so a thread split never changes a result.
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "internal.h"
+
+namespace mm::kernels {
+
+using detail::split_range;
+using detail::thread_scratch;
+
+namespace {
+
+constexpr int KC = 256;
+constexpr int MC = 144;   // multiple of both MR (12 and 6)
+constexpr int NC = 3072;  // multiple of both NR (32 and 16)
+
+enum ScratchSlotId { kSlotPackA = 0, kSlotPackB = 1 };
+
+// ---- packing ------------------------------------------------------------------------------------
+
+// a (mc, kc), row stride lda → ap (ceil(mc/mr), kc, mr), zero rows past mc.
+void pack_a(const float* a, int64_t lda, int mc, int kc, int mr, float* ap) {
+  for (int i0 = 0; i0 < mc; i0 += mr) {
+    const int rows = std::min(mr, mc - i0);
+    for (int r = 0; r < rows; ++r) {
+      const float* src = a + (i0 + r) * lda;
+      for (int p = 0; p < kc; ++p) ap[p * mr + r] = src[p];
+    }
+    for (int r = rows; r < mr; ++r) {
+      for (int p = 0; p < kc; ++p) ap[p * mr + r] = 0.0f;
+    }
+    ap += int64_t(kc) * mr;
+  }
+}
+
+// b (nc, kc) rows → bp (ceil(nc/nr), kc, nr): panel element (p, c) = b(c, p).
+void pack_b_nt(const float* b, int64_t ldb, int nc, int kc, int nr, float* bp) {
+  for (int j0 = 0; j0 < nc; j0 += nr) {
+    const int cols = std::min(nr, nc - j0);
+    for (int c = 0; c < cols; ++c) {
+      const float* src = b + (j0 + c) * ldb;
+      for (int p = 0; p < kc; ++p) bp[p * nr + c] = src[p];
+    }
+    for (int c = cols; c < nr; ++c) {
+      for (int p = 0; p < kc; ++p) bp[p * nr + c] = 0.0f;
+    }
+    bp += int64_t(kc) * nr;
+  }
+}
+
+// b (kc, nc) → bp (ceil(nc/nr), kc, nr): panel element (p, c) = b(p, c).
+void pack_b_nn(const float* b, int64_t ldb, int nc, int kc, int nr, float* bp) {
+  for (int j0 = 0; j0 < nc; j0 += nr) {
+    const int cols = std::min(nr, nc - j0);
+    for (int p = 0; p < kc; ++p) {
+      const float* src = b + p * ldb + j0;
+      float* dst = bp + p * nr;
+      std::memcpy(dst, src, sizeof(float) * cols);
+      for (int c = cols; c < nr; ++c) dst[c] = 0.0f;
+    }
+    bp += int64_t(kc) * nr;
+  }
+}
+
+// ---- micro-kernels: c (MR, NR) = [c +] ap · bp [+ bias] -----------------------------------------
+
+MM_TARGET_AVX512 void kernel_avx512(int kc, const float* ap, const float* bp, float* c, int64_t ldc,
+                                    bool load_c, const float* bias) {
+  constexpr int MR = 12;
+  __m512 acc[MR][2];
+#pragma GCC unroll 12
+  for (int r = 0; r < MR; ++r) {
+    acc[r][0] = _mm512_setzero_ps();
+    acc[r][1] = _mm512_setzero_ps();
+  }
+  for (int p = 0; p < kc; ++p) {
+    const __m512 b0 = _mm512_load_ps(bp);
+    const __m512 b1 = _mm512_load_ps(bp + 16);
+#pragma GCC unroll 12
+    for (int r = 0; r < MR; ++r) {
+      const __m512 av = _mm512_set1_ps(ap[r]);
+      acc[r][0] = _mm512_fmadd_ps(av, b0, acc[r][0]);
+      acc[r][1] = _mm512_fmadd_ps(av, b1, acc[r][1]);
+    }
+    ap += MR;
+    bp += 32;
+  }
+  const __m512 bias0 = bias ? _mm512_loadu_ps(bias) : _mm512_setzero_ps();
+  const __m512 bias1 = bias ? _mm512_loadu_ps(bias + 16) : _mm512_setzero_ps();
+#pragma GCC unroll 12
+  for (int r = 0; r < MR; ++r) {
+    float* cr = c + r * ldc;
+    __m512 v0 = acc[r][0], v1 = acc[r][1];
+    if (load_c) {
+      v0 = _mm512_add_ps(_mm512_loadu_ps(cr), v0);
+      v1 = _mm512_add_ps(_mm512_loadu_ps(cr + 16), v1);
+    }
+    if (bias) {
+      v0 = _mm512_add_ps(v0, bias0);
+      v1 = _mm512_add_ps(v1, bias1);
+    }
+    _mm512_storeu_ps(cr, v0);
+    _mm512_storeu_ps(cr + 16, v1);
+  }
+}
+
+MM_TARGET_AVX2 void kernel_avx2(int kc, const float* ap, const float* bp, float* c, int64_t ldc,
+                                bool load_c, const float* bias) {
+  constexpr int MR = 6;
+  __m256 acc[MR][2];
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r) {
+    acc[r][0] = _mm256_setzero_ps();
+    acc[r][1] = _mm256_setzero_ps();
+  }
+  for (int p = 0; p < kc; ++p) {
+    const __m256 b0 = _mm256_load_ps(bp);
+    const __m256 b1 = _mm256_load_ps(bp + 8);
+#pragma GCC unroll 6
+    for (int r = 0; r < MR; ++r) {
+      const __m256 av = _mm256_broadcast_ss(ap + r);
+      acc[r][0] = _mm256_fmadd_ps(av, b0, acc[r][0]);
+      acc[r][1] = _mm256_fmadd_ps(av, b1, acc[r][1]);
+    }
+    ap += MR;
+    bp += 16;
+  }
+  const __m256 bias0 = bias ? _mm256_loadu_ps(bias) : _mm256_setzero_ps();
+  const __m256 bias1 = bias ? _mm256_loadu_ps(bias + 8) : _mm256_setzero_ps();
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r) {
+    float* cr = c + r * ldc;
+    __m256 v0 = acc[r][0], v1 = acc[r][1];
+    if (load_c) {
+      v0 = _mm256_add_ps(_mm256_loadu_ps(cr), v0);
+      v1 = _mm256_add_ps(_mm256_loadu_ps(cr + 8), v1);
+    }
+    if (bias) {
+      v0 = _mm256_add_ps(v0, bias0);
+      v1 = _mm256_add_ps(v1, bias1);
+    }
+    _mm256_storeu_ps(cr, v0);
+    _mm256_storeu_ps(cr + 8, v1);
+  }
+}
+
+// Portable: same packed layout, plain loops (MR 4, NR 8).
+void kernel_portable(int kc, const float* ap, const float* bp, float* c, int64_t ldc, bool load_c,
+                     const float* bias) {
+  constexpr int MR = 4, NR = 8;
+  float acc[MR][NR] = {};
+  for (int p = 0; p < kc; ++p) {
+    for (int r = 0; r < MR; ++r) {
+      for (int j = 0; j < NR; ++j) acc[r][j] += ap[r] * bp[j];
+    }
+    ap += MR;
+    bp += NR;
+  }
+  for (int r = 0; r < MR; ++r) {
+    for (int j = 0; j < NR; ++j) {
+      float v = acc[r][j];
+      if (load_c) v = c[r * ldc + j] + v;
+      if (bias) v += bias[j];
+      c[r * ldc + j] = v;
+    }
+  }
+}
+
+using KernelFn = void (*)(int, const float*, const float*, float*, int64_t, bool, const float*);
+
+struct Geometry {
+  int mr, nr;
+  KernelFn kernel;
+};
+
+Geometry geometry() {
+  switch (active_isa()) {
+    case Isa::avx512: return {12, 32, kernel_avx512};
+    case Isa::avx2: return {6, 16, kernel_avx2};
+    case Isa::portable: break;
+  }
+  return {4, 8, kernel_portable};
+}
+
+enum class BLayout { nt, nn };
+
+void gemm_serial(BLayout layout, const float* a, int64_t lda, const float* b, int64_t ldb,
+                 const float* bias, float* c, int64_t ldc, int m, int n, int k, bool accumulate) {
+  if (m <= 0 || n <= 0) return;
+  if (k <= 0) {
+    for (int i = 0; i < m; ++i) {
+      for (int j = 0; j < n; ++j) {
+        float v = accumulate ? c[i * ldc + j] : 0.0f;
+        if (bias) v += bias[j];
+        c[i * ldc + j] = v;
+      }
+    }
+    return;
+  }
+  const Geometry g = geometry();
+  const int nc_max = std::min(NC, (n + g.nr - 1) / g.nr * g.nr);
+  const int mc_max = std::min(MC, (m + g.mr - 1) / g.mr * g.mr);
+  float* bp = thread_scratch(kSlotPackB, size_t(KC) * nc_max);
+  float* ap = thread_scratch(kSlotPackA, size_t(KC) * mc_max);
+  alignas(64) float tile[12 * 32];
+
+  for (int jc = 0; jc < n; jc += NC) {
+    const int nc = std::min(NC, n - jc);
+    for (int pc = 0; pc < k; pc += KC) {
+      const int kc = std::min(KC, k - pc);
+      const bool load_c = accumulate || pc > 0;
+      const bool last = pc + kc >= k;
+      if (layout == BLayout::nt) {
+        pack_b_nt(b + jc * ldb + pc, ldb, nc, kc, g.nr, bp);
+      } else {
+        pack_b_nn(b + pc * ldb + jc, ldb, nc, kc, g.nr, bp);
+      }
+      for (int ic = 0; ic < m; ic += MC) {
+        const int mc = std::min(MC, m - ic);
+        pack_a(a + ic * lda + pc, lda, mc, kc, g.mr, ap);
+        for (int jr = 0; jr < nc; jr += g.nr) {
+          const int cols = std::min(g.nr, nc - jr);
+          const float* bpanel = bp + int64_t(jr / g.nr) * kc * g.nr;
+          const float* bias_tile = (last && bias) ? bias + jc + jr : nullptr;
+          for (int ir = 0; ir < mc; ir += g.mr) {
+            const int rows = std::min(g.mr, mc - ir);
+            const float* apanel = ap + int64_t(ir / g.mr) * kc * g.mr;
+            float* ct = c + (ic + ir) * ldc + jc + jr;
+            if (rows == g.mr && cols == g.nr) {
+              g.kernel(kc, apanel, bpanel, ct, ldc, load_c, bias_tile);
+            } else {
+              // Edge tile: run the same kernel on a full local tile, copy the valid part.
+              alignas(64) float bias_pad[32] = {};
+              if (bias_tile) std::memcpy(bias_pad, bias_tile, sizeof(float) * cols);
+              if (load_c) {
+                for (int r = 0; r < rows; ++r) std::memcpy(tile + r * g.nr, ct + r * ldc, sizeof(float) * cols);
+              }
+              g.kernel(kc, apanel, bpanel, tile, g.nr, load_c, bias_tile ? bias_pad : nullptr);
+              for (int r = 0; r < rows; ++r) std::memcpy(ct + r * ldc, tile + r * g.nr, sizeof(float) * cols);
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+// ---- matrix-vector ------------------------------------------------------------------------------
+
+// R dot products w(r, :) · x. Per row: two accumulators over 32-wide steps, then a 16-wide step,
+// then a masked tail; the order is the same for every R.
+template <int R>
+MM_TARGET_AVX512 inline void dot_rows_avx512(const float* w, int64_t ldw, const float* x, int k, float* out) {
+  __m512 acc0[R], acc1[R];
+  for (int r = 0; r < R; ++r) {
+    acc0[r] = _mm512_setzero_ps();
+    acc1[r] = _mm512_setzero_ps();
+  }
+  int p = 0;
+  for (; p + 32 <= k; p += 32) {
+    const __m512 x0 = _mm512_loadu_ps(x + p);
+    const __m512 x1 = _mm512_loadu_ps(x + p + 16);
+    for (int r = 0; r < R; ++r) {
+      acc0[r] = _mm512_fmadd_ps(_mm512_loadu_ps(w + r * ldw + p), x0, acc0[r]);
+      acc1[r] = _mm512_fmadd_ps(_mm512_loadu_ps(w + r * ldw + p + 16), x1, acc1[r]);
+    }
+  }
+  if (p + 16 <= k) {
+    const __m512 x0 = _mm512_loadu_ps(x + p);
+    for (int r = 0; r < R; ++r) acc0[r] = _mm512_fmadd_ps(_mm512_loadu_ps(w + r * ldw + p), x0, acc0[r]);
+    p += 16;
+  }
+  if (p < k) {
+    const __mmask16 mask = static_cast<__mmask16>((1u << (k - p)) - 1u);
+    const __m512 x1 = _mm512_maskz_loadu_ps(mask, x + p);
+    for (int r = 0; r < R; ++r) {
+      acc1[r] = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, w + r * ldw + p), x1, acc1[r]);
+    }
+  }
+  for (int r = 0; r < R; ++r) out[r] = _mm512_reduce_add_ps(_mm512_add_ps(acc0[r], acc1[r]));
+}
+
+template <int R>
+MM_TARGET_AVX2 inline void dot_rows_avx2(const float* w, int64_t ldw, const float* x, int k, float* out) {
+  __m256 acc0[R], acc1[R];
+  for (int r = 0; r < R; ++r) {
+    acc0[r] = _mm256_setzero_ps();
+    acc1[r] = _mm256_setzero_ps();
+  }
+  int p = 0;
+  for (; p + 16 <= k; p += 16) {
+    const __m256 x0 = _mm256_loadu_ps(x + p);
+    const __m256 x1 = _mm256_loadu_ps(x + p + 8);
+    for (int r = 0; r < R; ++r) {
+      acc0[r] = _mm256_fmadd_ps(_mm256_loadu_ps(w + r * ldw + p), x0, acc0[r]);
+      acc1[r] = _mm256_fmadd_ps(_mm256_loadu_ps(w + r * ldw + p + 8), x1, acc1[r]);
+    }
+  }
+  for (int r = 0; r < R; ++r) {
+    float s = detail::hsum256(_mm256_add_ps(acc0[r], acc1[r]));
+    for (int q = p; q < k; ++q) s += w[r * ldw + q] * x[q];
+    out[r] = s;
+  }
+}
+
+template <int R>
+inline void dot_rows_portable(const float* w, int64_t ldw, const float* x, int k, float* out) {
+  for (int r = 0; r < R; ++r) {
+    float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f, s3 = 0.0f;
+    const float* wr = w + r * ldw;
+    int p = 0;
+    for (; p + 4 <= k; p += 4) {
+      s0 += wr[p] * x[p];
+      s1 += wr[p + 1] * x[p + 1];
+      s2 += wr[p + 2] * x[p + 2];
+      s3 += wr[p + 3] * x[p + 3];
+    }
+    for (; p < k; ++p) s0 += wr[p] * x[p];
+    out[r] = (s0 + s1) + (s2 + s3);
+  }
+}
+
+// Rows per parallel work unit: multiples of 16 keep cache lines of y with one thread.
+constexpr int64_t kRowUnit = 16;
+
+}  // namespace
+
+namespace detail {
+
+// Rows [0, n_rows) of w · x into out[0..n_rows).
+void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out) {
+  const Isa isa = active_isa();
+  const int64_t r1 = n_rows;
+  int64_t r = 0;
+  if (isa == Isa::avx512) {
+    for (; r + 4 <= r1; r += 4) dot_rows_avx512<4>(w + r * ldw, ldw, x, k, out + r);
+    for (; r < r1; ++r) dot_rows_avx512<1>(w + r * ldw, ldw, x, k, out + r);
+  } else if (isa == Isa::avx2) {
+    for (; r + 4 <= r1; r += 4) dot_rows_avx2<4>(w + r * ldw, ldw, x, k, out + r);
+    for (; r < r1; ++r) dot_rows_avx2<1>(w + r * ldw, ldw, x, k, out + r);
+  } else {
+    for (; r + 4 <= r1; r += 4) dot_rows_portable<4>(w + r * ldw, ldw, x, k, out + r);
+    for (; r < r1; ++r) dot_rows_portable<1>(w + r * ldw, ldw, x, k, out + r);
+  }
+}
+
+}  // namespace detail
+
+void gemm_nt_serial(const float* a, int64_t lda, const float* b, int64_t ldb, const float* bias,
+                    float* c, int64_t ldc, int m, int n, int k, bool accumulate) {
+  gemm_serial(BLayout::nt, a, lda, b, ldb, bias, c, ldc, m, n, k, accumulate);
+}
+
+void gemm_nn_serial(const float* a, int64_t lda, const float* b, int64_t ldb, float* c, int64_t ldc,
+                    int m, int n, int k, bool accumulate) {
+  gemm_serial(BLayout::nn, a, lda, b, ldb, nullptr, c, ldc, m, n, k, accumulate);
+}
+
+void matvec(const float* w, int64_t ldw, const float* x, const float* bias, float* y, int n, int k,
+            int n_threads, bool accumulate) {
+  const int nt = std::max(1, std::min(n_threads, int((n + kRowUnit - 1) / kRowUnit)));
+#pragma omp parallel num_threads(nt)
+  {
+    int64_t r0, r1;
+    split_range(n, omp_get_num_threads(), omp_get_thread_num(), kRowUnit, &r0, &r1);
+    if (!accumulate) {
+      detail::dot_rows(w + r0 * ldw, ldw, x, k, r1 - r0, y + r0);
+      if (bias) {
+        for (int64_t r = r0; r < r1; ++r) y[r] += bias[r];
+      }
+    } else {
+      float buf[64];
+      for (int64_t c0 = r0; c0 < r1; c0 += 64) {
+        const int64_t c1 = std::min(r1, c0 + 64);
+        detail::dot_rows(w + c0 * ldw, ldw, x, k, c1 - c0, buf);
+        for (int64_t r = c0; r < c1; ++r) y[r] += bias ? buf[r - c0] + bias[r] : buf[r - c0];
+      }
+    }
+  }
+}
+
+void matvec_swiglu(const float* w1, const float* w2, int64_t ldw, const float* x, float* h, int n,
+                   int k, int n_threads) {
+  const int nt = std::max(1, std::min(n_threads, int((n + kRowUnit - 1) / kRowUnit)));
+#pragma omp parallel num_threads(nt)
+  {
+    int64_t r0, r1;
+    split_range(n, omp_get_num_threads(), omp_get_thread_num(), kRowUnit, &r0, &r1);
+    float g[64], u[64];
+    for (int64_t c0 = r0; c0 < r1; c0 += 64) {
+      const int64_t c1 = std::min(r1, c0 + 64);
+      detail::dot_rows(w1 + c0 * ldw, ldw, x, k, c1 - c0, g);
+      detail::dot_rows(w2 + c0 * ldw, ldw, x, k, c1 - c0, u);
+      silu_mul(g, u, h + c0, c1 - c0);
+    }
+  }
+}
+
+void linear(const float* x, int64_t ldx, const float* w, int64_t ldw, const float* bias, float* y,
+            int64_t ldy, int m, int n, int k, int n_threads, bool accumulate) {
+  if (m <= 0 || n <= 0) return;
+  if (m == 1) {
+    matvec(w, ldw, x, bias, y, n, k, n_threads, accumulate);
+    return;
+  }
+  const Geometry g = geometry();
+  const int64_t n_panels = (n + g.nr - 1) / g.nr;
+  const int64_t m_panels = (m + g.mr - 1) / g.mr;
+  // Split the columns (each thread reads only its rows of w) unless there are too few of them.
+  const bool split_n = n_panels >= 2 * n_threads || n_panels >= m_panels;
+  const int64_t units = split_n ? n_panels : m_panels;
+  const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, units)));
+#pragma omp parallel num_threads(nt)
+  {
+    const int parts = omp_get_num_threads(), part = omp_get_thread_num();
+    int64_t b, e;
+    if (split_n) {
+      split_range(n, parts, part, g.nr, &b, &e);
+      if (e > b) {
+        gemm_serial(BLayout::nt, x, ldx, w + b * ldw, ldw, bias ? bias + b : nullptr, y + b, ldy, m,
+                    int(e - b), k, accumulate);
+      }
+    } else {
+      split_range(m, parts, part, g.mr, &b, &e);
+      if (e > b) {
+        gemm_serial(BLayout::nt, x + b * ldx, ldx, w, ldw, bias, y + b * ldy, ldy, int(e - b), n, k,
+                    accumulate);
+      }
+    }
+  }
+}
+
+}  // namespace mm::kernels

@@ -1,0 +1,89 @@
+// Shared by the kernel translation units only: ISA dispatch, aligned thread-local scratch and
+// the vectorised exp used by softmax/SiLU.
+#pragma once
+
+// GCC 12's AVX-512 headers trip -Wmaybe-uninitialized on their own "undefined" vectors
+// (GCC bug 105593); the warnings point into the header, so silence them for the header only.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <immintrin.h>
+#pragma GCC diagnostic pop
+
+#include <cstddef>
+#include <cstdint>
+
+#include "meshmosaic/kernels/kernels.h"
+
+#define MM_TARGET_AVX512 __attribute__((target("avx512f,avx512vl,avx512dq,fma")))
+#define MM_TARGET_AVX2 __attribute__((target("avx2,fma")))
+
+namespace mm::kernels::detail {
+
+// A per-thread, 64-byte aligned buffer that only grows: `slot` picks one of a few independent
+// buffers. Allocation happens on first use (and when a larger size is asked), never per call.
+float* thread_scratch(int slot, size_t n_floats);
+
+// Even split of [0, n) into `parts` contiguous ranges, rounded to multiples of `unit`.
+inline void split_range(int64_t n, int parts, int part, int64_t unit, int64_t* begin, int64_t* end) {
+  const int64_t n_units = (n + unit - 1) / unit;
+  const int64_t b = n_units * part / parts;
+  const int64_t e = n_units * (part + 1) / parts;
+  *begin = b * unit < n ? b * unit : n;
+  *end = e * unit < n ? e * unit : n;
+}
+
+// exp(x) for 16 floats: range reduction by ln 2 and a degree-6 polynomial, 2^n by scalef.
+// x is clamped to [-87.3, 88.7]; callers never pass masked (-inf) entries.
+MM_TARGET_AVX512 inline __m512 exp512(__m512 x) {
+  x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-87.33654f)), _mm512_set1_ps(88.72283f));
+  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
+                                        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693359375f), x);
+  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.12194440e-4f), r);
+  __m512 p = _mm512_set1_ps(1.9875691500e-4f);
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.3981999507e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
+  const __m512 r2 = _mm512_mul_ps(r, r);
+  p = _mm512_fmadd_ps(p, r2, _mm512_add_ps(r, _mm512_set1_ps(1.0f)));
+  return _mm512_scalef_ps(p, n);
+}
+
+MM_TARGET_AVX2 inline __m256 exp256(__m256 x) {
+  x = _mm256_min_ps(_mm256_max_ps(x, _mm256_set1_ps(-87.33654f)), _mm256_set1_ps(88.72283f));
+  const __m256 n = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)),
+                                   _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m256 r = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693359375f), x);
+  r = _mm256_fnmadd_ps(n, _mm256_set1_ps(-2.12194440e-4f), r);
+  __m256 p = _mm256_set1_ps(1.9875691500e-4f);
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.3981999507e-3f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(8.3334519073e-3f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(4.1665795894e-2f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.6666665459e-1f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(5.0000001201e-1f));
+  const __m256 r2 = _mm256_mul_ps(r, r);
+  p = _mm256_fmadd_ps(p, r2, _mm256_add_ps(r, _mm256_set1_ps(1.0f)));
+  // 2^n through the exponent bits; n is in [-126, 128] after the clamp.
+  const __m256i e = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(126)), 23);
+  return _mm256_mul_ps(_mm256_mul_ps(p, _mm256_castsi256_ps(e)), _mm256_set1_ps(2.0f));
+}
+
+MM_TARGET_AVX2 inline float hsum256(__m256 v) {
+  const __m128 lo = _mm256_castps256_ps128(v);
+  const __m128 hi = _mm256_extractf128_ps(v, 1);
+  __m128 s = _mm_add_ps(lo, hi);
+  s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+  s = _mm_add_ss(s, _mm_movehdup_ps(s));
+  return _mm_cvtss_f32(s);
+}
+
+// out[r] = w(r, :) · x for r < n_rows (w row stride ldw); per-row summation order fixed.
+void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out);
+
+// Scalar exp with the same accuracy class, for the portable path and for loose ends.
+float exp_scalar(float x);
+
+}  // namespace mm::kernels::detail

@@ -1,0 +1,79 @@
+#include <cmath>
+#include <cstdlib>
+#include <memory>
+#include <new>
+
+#include "internal.h"
+
+namespace mm::kernels {
+
+namespace {
+
+Isa detect_isa() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+      __builtin_cpu_supports("avx512dq")) {
+    return Isa::avx512;
+  }
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return Isa::avx2;
+#endif
+  return Isa::portable;
+}
+
+Isa& isa_state() {
+  static Isa isa = detect_isa();
+  return isa;
+}
+
+}  // namespace
+
+Isa best_isa() {
+  static const Isa best = detect_isa();
+  return best;
+}
+
+Isa active_isa() { return isa_state(); }
+
+void set_isa(Isa isa) {
+  isa_state() = static_cast<int>(isa) <= static_cast<int>(best_isa()) ? isa : best_isa();
+}
+
+const char* isa_name(Isa isa) {
+  switch (isa) {
+    case Isa::avx512: return "avx512";
+    case Isa::avx2: return "avx2";
+    case Isa::portable: return "portable";
+  }
+  return "?";
+}
+
+namespace detail {
+
+namespace {
+struct AlignedFree {
+  void operator()(float* p) const { ::operator delete[](p, std::align_val_t(64)); }
+};
+struct ScratchSlot {
+  std::unique_ptr<float[], AlignedFree> data;
+  size_t size = 0;
+};
+constexpr int kScratchSlots = 6;
+}  // namespace
+
+float* thread_scratch(int slot, size_t n_floats) {
+  thread_local ScratchSlot slots[kScratchSlots];
+  ScratchSlot& s = slots[slot];
+  if (s.size < n_floats) {
+    // Round up so that slightly larger requests later do not reallocate.
+    const size_t size = (n_floats + n_floats / 4 + 63) & ~size_t(63);
+    s.data.reset(new (std::align_val_t(64)) float[size]);
+    s.size = size;
+  }
+  return s.data.get();
+}
+
+float exp_scalar(float x) { return std::exp(x); }
+
+}  // namespace detail
+}  // namespace mm::kernels

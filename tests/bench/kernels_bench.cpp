@@ -1,0 +1,58 @@
+// Kernel throughput: GEMM GFLOP/s on the decoder's prefill shapes, matrix-vector GB/s against a
+// STREAM-like read bandwidth. Usage: bench_kernels_bench [threads] [isa: portable|avx2|avx512]
+#include <omp.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "meshmosaic/kernels/kernels.h"
+#include "meshmosaic/kernels/bandwidth.h"
+
+using namespace mm::kernels;
+
+static double now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+int main(int argc, char** argv) {
+  const int threads = argc > 1 ? std::atoi(argv[1]) : 2;
+  if (argc > 2) {
+    const std::string s = argv[2];
+    set_isa(s == "portable" ? Isa::portable : s == "avx2" ? Isa::avx2 : Isa::avx512);
+  }
+  std::printf("isa %s, %d threads\n", isa_name(active_isa()), threads);
+
+  const int shapes[][3] = {{4501, 1280, 1280}, {4501, 5120, 1280}, {4501, 1280, 5120}, {4501, 3840, 1280},
+                           {257, 2560, 1280}, {60, 4501, 128}};
+  for (const auto& s : shapes) {
+    const int m = s[0], n = s[1], k = s[2];
+    std::vector<float> x(size_t(m) * k, 0.01f), w(size_t(n) * k, 0.02f), y(size_t(m) * n);
+    linear(x.data(), k, w.data(), k, nullptr, y.data(), n, m, n, k, threads);
+    const int reps = 3;
+    const double t0 = now();
+    for (int r = 0; r < reps; ++r) linear(x.data(), k, w.data(), k, nullptr, y.data(), n, m, n, k, threads);
+    const double dt = (now() - t0) / reps;
+    std::printf("linear m=%5d n=%5d k=%5d  %8.2f ms  %7.1f GFLOP/s\n", m, n, k, dt * 1e3, 2.0 * m * n * k / dt * 1e-9);
+  }
+
+  const double bw = mm::kernels::measure_read_bandwidth(size_t(2) << 30, threads);
+  std::printf("read bandwidth (STREAM-like, 2 GiB): %.2f GB/s\n", bw * 1e-9);
+  {
+    const int n = 5120, k = 1280, n_mats = 16;  // 420 MB of weights, far beyond the caches
+    std::vector<float> w(size_t(n) * k * n_mats, 0.01f), x(k, 1.0f), y(n);
+    for (int i = 0; i < n_mats; ++i) matvec(w.data() + size_t(i) * n * k, k, x.data(), nullptr, y.data(), n, k, threads);
+    const int reps = 5;
+    const double t0 = now();
+    for (int r = 0; r < reps; ++r) {
+      for (int i = 0; i < n_mats; ++i) matvec(w.data() + size_t(i) * n * k, k, x.data(), nullptr, y.data(), n, k, threads);
+    }
+    const double dt = (now() - t0) / reps;
+    const double gbs = double(n) * k * n_mats * 4 / dt;
+    std::printf("matvec 16 x (%d, %d): %.2f GB/s = %.2f of the read bandwidth\n", n, k, gbs * 1e-9, gbs / bw);
+  }
+  return 0;
+}
