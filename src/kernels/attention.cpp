@@ -135,6 +135,8 @@ void attend_block(const AttentionArgs& a, int h, int i0, int bq, float* scores) 
 
 void attention(const AttentionArgs& a, int n_threads) {
   if (a.n_q <= 0 || a.n_head <= 0) return;
+  // Too little work for a parallel region to pay off.
+  if (int64_t(a.n_head) * a.n_q * a.n_kv * a.head_dim < 64 * 1024) n_threads = 1;
   if (a.n_q < kSmallQueries) {
     const int n_tasks = a.n_head * a.n_q;
     const int nt = std::max(1, std::min(n_threads, n_tasks));

@@ -332,6 +332,9 @@ inline void dot_rows_portable(const float* w, int64_t ldw, const float* x, int k
 
 // Rows per parallel work unit: multiples of 16 keep cache lines of y with one thread.
 constexpr int64_t kRowUnit = 16;
+// Below these sizes a parallel region costs more than it saves: run on the calling thread.
+constexpr int64_t kMinParallelMatvec = 16 * 1024;       // n·k
+constexpr int64_t kMinParallelGemm = 256 * 1024;        // m·n·k
 
 }  // namespace
 
@@ -368,6 +371,7 @@ void gemm_nn_serial(const float* a, int64_t lda, const float* b, int64_t ldb, fl
 
 void matvec(const float* w, int64_t ldw, const float* x, const float* bias, float* y, int n, int k,
             int n_threads, bool accumulate) {
+  if (int64_t(n) * k < kMinParallelMatvec) n_threads = 1;
   const int nt = std::max(1, std::min(n_threads, int((n + kRowUnit - 1) / kRowUnit)));
 #pragma omp parallel num_threads(nt)
   {
@@ -391,6 +395,7 @@ void matvec(const float* w, int64_t ldw, const float* x, const float* bias, floa
 
 void matvec_swiglu(const float* w1, const float* w2, int64_t ldw, const float* x, float* h, int n,
                    int k, int n_threads) {
+  if (2 * int64_t(n) * k < kMinParallelMatvec) n_threads = 1;
   const int nt = std::max(1, std::min(n_threads, int((n + kRowUnit - 1) / kRowUnit)));
 #pragma omp parallel num_threads(nt)
   {
@@ -413,6 +418,7 @@ void linear(const float* x, int64_t ldx, const float* w, int64_t ldw, const floa
     matvec(w, ldw, x, bias, y, n, k, n_threads, accumulate);
     return;
   }
+  if (int64_t(m) * n * k < kMinParallelGemm) n_threads = 1;
   const Geometry g = geometry();
   const int64_t n_panels = (n + g.nr - 1) / g.nr;
   const int64_t m_panels = (m + g.mr - 1) / g.mr;

@@ -223,12 +223,14 @@ float round_bf16(float x) {
   return r;
 }
 
-void rope_table(int64_t pos, int dim, float base, bool round_to_bf16, float* cos_out, float* sin_out) {
-  const int half = dim / 2;
+void rope_theta(int dim, float base, float* theta_out) {
+  for (int i = 0; i < dim / 2; ++i) theta_out[i] = static_cast<float>(1.0 / std::pow(double(base), 2.0 * i / dim));
+}
+
+void rope_table(int64_t pos, int half, const float* theta, bool round_to_bf16, float* cos_out, float* sin_out) {
   const float p = static_cast<float>(pos);
   for (int i = 0; i < half; ++i) {
-    const float theta = static_cast<float>(1.0 / std::pow(double(base), 2.0 * i / dim));
-    const float angle = p * theta;
+    const float angle = p * theta[i];
     float c = static_cast<float>(std::cos(double(angle)));
     float s = static_cast<float>(std::sin(double(angle)));
     if (round_to_bf16) {

@@ -240,17 +240,20 @@ TEST_P(KernelTest, ResultsDoNotDependOnThreadCount) {
 
 TEST(Rope, TableAndRotation) {
   const int dim = 8;
-  std::vector<float> c(dim / 2), s(dim / 2);
-  rope_table(0, dim, 10000.0f, false, c.data(), s.data());
+  std::vector<float> c(dim / 2), s(dim / 2), theta(dim / 2);
+  rope_theta(dim, 10000.0f, theta.data());
+  EXPECT_EQ(theta[0], 1.0f);
+  EXPECT_FLOAT_EQ(theta[1], 0.1f);
+  rope_table(0, dim / 2, theta.data(), false, c.data(), s.data());
   for (int i = 0; i < dim / 2; ++i) {
     EXPECT_EQ(c[i], 1.0f);
     EXPECT_EQ(s[i], 0.0f);
   }
-  rope_table(3, dim, 10000.0f, false, c.data(), s.data());
+  rope_table(3, dim / 2, theta.data(), false, c.data(), s.data());
   EXPECT_FLOAT_EQ(c[0], std::cos(3.0f));
   EXPECT_FLOAT_EQ(s[1], float(std::sin(3.0 * (1.0 / std::pow(10000.0, 2.0 / 8)))));
   std::vector<float> cb(dim / 2), sb(dim / 2);
-  rope_table(3, dim, 10000.0f, true, cb.data(), sb.data());
+  rope_table(3, dim / 2, theta.data(), true, cb.data(), sb.data());
   for (int i = 0; i < dim / 2; ++i) {
     EXPECT_EQ(cb[i], round_bf16(c[i]));
     EXPECT_NEAR(cb[i], c[i], 4e-3);

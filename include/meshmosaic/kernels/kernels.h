@@ -73,10 +73,13 @@ void exp_inplace(float* x, int64_t n);
 
 // ---- RoPE ---------------------------------------------------------------------------------------------
 
-// cos/sin tables for one position, GPT-NeoX "rotate halves" over `dim` features:
-// angle_i = float(pos) · theta_i, theta_i = float(1 / base^(2i/dim)), i < dim/2, cos/sin evaluated in
-// double and rounded to float (then to bfloat16 if `round_bf16`). cos_out, sin_out: (dim/2).
-void rope_table(int64_t pos, int dim, float base, bool round_bf16, float* cos_out, float* sin_out);
+// RoPE frequencies, GPT-NeoX "rotate halves" over `dim` features:
+// theta_i = float(1 / base^(2i / dim)) evaluated in double, i < dim / 2.
+void rope_theta(int dim, float base, float* theta_out);
+// cos/sin for one position: angle_i = float(pos) · theta_i in float (as DeepMesh builds its
+// tables), cos/sin evaluated in double and rounded to float, then to bfloat16 if `round_bf16`.
+// cos_out, sin_out: (half) with half = dim / 2.
+void rope_table(int64_t pos, int half, const float* theta, bool round_bf16, float* cos_out, float* sin_out);
 // Rotates one head vector x (dim) in place: x1 = x[:dim/2], x2 = x[dim/2:],
 // out = [x1·cos − x2·sin, x1·sin + x2·cos].
 void rope_apply(float* x, int dim, const float* cos_t, const float* sin_t);

@@ -1,0 +1,63 @@
+// Per-generation decoder state and incremental decoding (deepmesh-model.md §5, formulated as
+// in §5.6): per hourglass level a window start, KV caches indexed by level-local position,
+// the carry of the last (shorten − 1) pre-block outputs and the last up-sampled group; the
+// cross-attention K/V of the condition computed once.
+//
+// Exact semantics (the stateless definition of §5.4): the logits returned after the token at
+// position p equal the last-position logits of a full, uncached forward (§2.4) over tokens
+// [s(p) … p] with RoPE offsets s(p) / stride(level) at each level, where s = window_start().
+// The schedule depends only on p: how the sequence is split between begin() and step() does
+// not change the result (up to float rounding of batched vs single-row products).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "meshmosaic/core/status.h"
+#include "meshmosaic/model/model.h"
+
+namespace mm {
+
+// Level-0 window start for the token at position p. With window W and slide S:
+// 0 for p < W, else S · (floor((p − W) / S) + 1): the window slides by S whenever p reaches
+// W + k·S and then holds tokens [s, p], between W − S + 1 and W of them. For DeepMesh
+// (9000 / 4500) this is 4500 · (floor(p / 4500) − 1), deepmesh-model.md §5.4.
+int64_t window_start(const DecoderConfig& decoder, int64_t p);
+
+class Session {
+ public:
+  // Allocates the caches (they are filled lazily) and computes the condition K/V of every block.
+  // The condition may have any number of tokens (the context length is not fixed).
+  static Result<Session> create(const Model& model, const Condition& condition, int n_threads);
+
+  Session(Session&&) noexcept;
+  Session& operator=(Session&&) noexcept;
+  ~Session();
+
+  // Starts the sequence: the prompt (1 ≤ length ≤ window, usually [BOS] or boundary tokens +
+  // BOS) in one batched pass. Returns the logits (vocab_size) for the token after the prompt.
+  // May be called again to start over with the same condition.
+  Result<std::span<const float>> begin(std::span<const int32_t> prompt);
+  // Appends one token and returns the logits for the next one. When the new token's position
+  // reaches a slide point, the window is rebuilt from the stored tokens in one batched pass.
+  Result<std::span<const float>> step(int32_t token);
+
+  // Tokens of the sequence so far (prompt included).
+  std::span<const int32_t> tokens() const;
+  int64_t n_tokens() const { return static_cast<int64_t>(tokens().size()); }
+  // Logits of the last begin()/step().
+  std::span<const float> logits() const;
+  const Model& model() const;
+  int n_threads() const;
+  // Bytes of the KV cache slots read by the last single-token step (for the roofline).
+  double last_step_kv_bytes() const;
+
+ private:
+  struct Impl;
+  explicit Session(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mm

@@ -1,0 +1,156 @@
+#include "meshmosaic/model/encoder.h"
+
+#include <cmath>
+#include <string>
+
+#include "meshmosaic/kernels/kernels.h"
+
+namespace mm {
+
+namespace k = kernels;
+
+namespace {
+
+// The top-level `norm` is a default nn.LayerNorm (deepmesh-model.md §2.1).
+constexpr float kConditionNormEps = 1e-5f;
+
+// feat (n, F) = [xyz, sin(xyz_c · f_j) c-major, cos(...), point features], f_j = 2^j (· π).
+void fourier_features(const EncoderConfig& e, const float* points, int64_t n, float* feat, int nt) {
+  const int in_dim = 3 + e.point_feats;
+  const int F = e.input_features();
+  const int nf = e.n_freqs;
+  std::vector<float> freq(static_cast<size_t>(nf));
+  for (int j = 0; j < nf; ++j) {
+    freq[j] = static_cast<float>(std::ldexp(1.0, j) * (e.include_pi ? M_PI : 1.0));
+  }
+#pragma omp parallel for num_threads(nt) schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    const float* p = points + i * in_dim;
+    float* f = feat + i * F;
+    for (int c = 0; c < 3; ++c) f[c] = p[c];
+    for (int c = 0; c < 3; ++c) {
+      for (int j = 0; j < nf; ++j) {
+        const float a = p[c] * freq[j];
+        f[3 + c * nf + j] = std::sin(a);
+        f[3 + 3 * nf + c * nf + j] = std::cos(a);
+      }
+    }
+    for (int c = 0; c < e.point_feats; ++c) f[3 + 6 * nf + c] = p[3 + c];
+  }
+}
+
+// x (q, W) += MLP(LayerNorm(x)): c_fc, exact GELU, c_proj.
+void residual_mlp(const float* ln_w, const float* ln_b, const float* fc_w, const float* fc_b, const float* pr_w,
+                  const float* pr_b, float eps, float* x, float* a, float* h, int q, int W, int R, int nt) {
+  k::layernorm(x, ln_w, ln_b, a, q, W, eps, nt);
+  k::linear(a, W, fc_w, W, fc_b, h, R, q, R, W, nt);
+  k::gelu(h, int64_t(q) * R);
+  k::linear(h, R, pr_w, R, pr_b, x, W, q, W, R, nt, true);
+}
+
+}  // namespace
+
+Result<std::vector<float>> encode_points(const Model& model, const float* points, int64_t n_points, int n_threads) {
+  const EncoderConfig& e = model.config().encoder;
+  const EncoderWeights& w = model.weights().encoder;
+  const int nt = std::max(1, n_threads);
+  const int in_dim = 3 + e.point_feats;
+  if (n_points < 1) return input_error("the point cloud is empty");
+  if (n_points > (int64_t(1) << 24)) return input_error("too many points: " + std::to_string(n_points));
+  for (int64_t i = 0; i < n_points * in_dim; ++i) {
+    if (!std::isfinite(points[i])) {
+      return input_error("point " + std::to_string(i / in_dim) + " has a non-finite value");
+    }
+  }
+  const int W = e.width, nh = e.n_head, dh = W / nh, Q = e.n_latents + 1, R = e.mlp_ratio * e.width;
+  const int F = e.input_features();
+  const float eps = e.norm_eps;
+  const int n = static_cast<int>(n_points);
+
+  std::vector<float> feat(size_t(n) * F);       // (n, F)
+  std::vector<float> data(size_t(n) * W);       // (n, W)
+  std::vector<float> kv(size_t(n) * 2 * W);     // (n, 2W) k | v
+  std::vector<float> x(w.query, w.query + size_t(Q) * W);  // (Q, W)
+  std::vector<float> a(size_t(Q) * W);          // (Q, W)
+  std::vector<float> qkv(size_t(Q) * 3 * W);    // (Q, 3W)
+  std::vector<float> att(size_t(Q) * W);        // (Q, W)
+  std::vector<float> h(size_t(Q) * R);          // (Q, R)
+
+  fourier_features(e, points, n_points, feat.data(), nt);
+  k::linear(feat.data(), F, w.input_proj_w, F, w.input_proj_b, data.data(), W, n, W, F, nt);
+  feat = {};
+
+  // Cross-attention block: the latent queries read all points.
+  k::layernorm(data.data(), w.x_ln_2_w, w.x_ln_2_b, data.data(), n, W, eps, nt);
+  k::linear(data.data(), W, w.x_c_kv, W, nullptr, kv.data(), 2 * W, n, 2 * W, W, nt);
+  data = {};
+  k::layernorm(x.data(), w.x_ln_1_w, w.x_ln_1_b, a.data(), Q, W, eps, nt);
+  k::linear(a.data(), W, w.x_c_q, W, nullptr, qkv.data(), W, Q, W, W, nt);
+  // q and k are each scaled by 1/sqrt(sqrt(dh)) in the reference; in f32 that is 1/sqrt(dh) on the scores.
+  k::AttentionArgs args;
+  args.n_q = Q;
+  args.n_kv = n;
+  args.n_head = nh;
+  args.head_dim = dh;
+  args.scale = 1.0f / std::sqrt(float(dh));
+  args.q = qkv.data();
+  args.q_row = W;
+  args.q_head = dh;
+  args.k = kv.data();
+  args.k_row = 2 * W;
+  args.k_head = dh;
+  args.v = kv.data() + W;
+  args.v_row = 2 * W;
+  args.v_head = dh;
+  args.out = att.data();
+  args.out_row = W;
+  args.out_head = dh;
+  k::attention(args, nt);
+  kv = {};
+  k::linear(att.data(), W, w.x_c_proj_w, W, w.x_c_proj_b, x.data(), W, Q, W, W, nt, true);
+  residual_mlp(w.x_ln_3_w, w.x_ln_3_b, w.x_fc_w, w.x_fc_b, w.x_proj_w, w.x_proj_b, eps, x.data(), a.data(), h.data(),
+               Q, W, R, nt);
+
+  // Self-attention blocks over the latents (no mask).
+  for (const EncoderBlockWeights& b : w.blocks) {
+    k::layernorm(x.data(), b.ln_1_w, b.ln_1_b, a.data(), Q, W, eps, nt);
+    k::linear(a.data(), W, b.c_qkv, W, nullptr, qkv.data(), 3 * W, Q, 3 * W, W, nt);
+    args.n_kv = Q;
+    args.q = qkv.data();
+    args.q_row = 3 * W;
+    args.k = qkv.data() + W;
+    args.k_row = 3 * W;
+    args.v = qkv.data() + 2 * W;
+    args.v_row = 3 * W;
+    k::attention(args, nt);
+    k::linear(att.data(), W, b.c_proj_w, W, b.c_proj_b, x.data(), W, Q, W, W, nt, true);
+    residual_mlp(b.ln_2_w, b.ln_2_b, b.fc_w, b.fc_b, b.proj_w, b.proj_b, eps, x.data(), a.data(), h.data(), Q, W, R,
+                 nt);
+  }
+  k::layernorm(x.data(), w.ln_post_w, w.ln_post_b, x.data(), Q, W, eps, nt);
+  return x;
+}
+
+Condition project_condition(const Model& model, const float* latents, int n_threads) {
+  const ModelConfig& c = model.config();
+  const EncoderWeights& w = model.weights().encoder;
+  const int nt = std::max(1, n_threads);
+  const int W = c.encoder.width, D = c.encoder.cond_dim, C = c.decoder.n_embd, Q = c.encoder.n_latents + 1;
+  std::vector<float> proj(size_t(Q) * D);  // (Q, D)
+  k::linear(latents, W, w.cond_head_proj_w, W, w.cond_head_proj_b, proj.data(), D, 1, D, W, nt);
+  k::linear(latents + W, W, w.cond_proj_w, W, w.cond_proj_b, proj.data() + D, D, Q - 1, D, W, nt);
+  Condition cond;
+  cond.n_tokens = Q;
+  cond.n_embd = C;
+  cond.data.resize(size_t(Q) * C);  // (Q, C)
+  k::linear(proj.data(), D, w.linear_w, D, w.linear_b, cond.data.data(), C, Q, C, D, nt);
+  k::layernorm(cond.data.data(), w.norm_w, w.norm_b, cond.data.data(), Q, C, kConditionNormEps, nt);
+  return cond;
+}
+
+Result<Condition> encode_condition(const Model& model, const float* points, int64_t n_points, int n_threads) {
+  MM_ASSIGN_OR_RETURN(std::vector<float> latents, encode_points(model, points, n_points, n_threads));
+  return project_condition(model, latents.data(), n_threads);
+}
+
+}  // namespace mm

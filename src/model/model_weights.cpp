@@ -1,0 +1,196 @@
+#include "meshmosaic/model/model_weights.h"
+
+#include <cmath>
+
+#include "meshmosaic/core/random.h"
+
+namespace mm {
+
+namespace {
+
+std::string shape_text(const std::vector<int64_t>& shape) {
+  std::string s = "(";
+  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + ")";
+}
+
+// Binds tensors one by one, keeping the first error.
+class Binder {
+ public:
+  explicit Binder(const TensorSource& source) : source_(source) {}
+
+  const float* get(const std::string& name, std::vector<int64_t> shape) {
+    ++n_bound_;
+    if (!status_.ok()) return nullptr;
+    auto r = source_.f32(name, shape);
+    if (!r.ok()) {
+      status_ = r.status();
+      return nullptr;
+    }
+    return *r;
+  }
+  const Status& status() const { return status_; }
+  size_t n_bound() const { return n_bound_; }
+
+ private:
+  const TensorSource& source_;
+  Status status_;
+  size_t n_bound_ = 0;
+};
+
+BlockWeights bind_block(Binder& b, const std::string& p, int64_t C, int64_t I) {
+  BlockWeights w;
+  w.norm_1 = b.get(p + ".norm_1.weight", {C});
+  w.attn_qkv = b.get(p + ".attn.attn.weight", {3 * C, C});
+  w.attn_proj = b.get(p + ".attn.proj.weight", {C, C});
+  w.norm_2 = b.get(p + ".norm_2.weight", {C});
+  w.mlp_w1 = b.get(p + ".mlp.swiglu.w1.weight", {I, C});
+  w.mlp_w2 = b.get(p + ".mlp.swiglu.w2.weight", {I, C});
+  w.mlp_w3 = b.get(p + ".mlp.swiglu.w3.weight", {C, I});
+  w.cross_q = b.get(p + ".cross_attn.q_proj.weight", {C, C});
+  w.cross_kv = b.get(p + ".cross_attn.kv_proj.weight", {2 * C, C});
+  w.cross_out = b.get(p + ".cross_attn.out_proj.weight", {C, C});
+  w.norm_cross = b.get(p + ".norm_cross.weight", {C});
+  return w;
+}
+
+}  // namespace
+
+Result<const float*> TensorMap::f32(const std::string& name, const std::vector<int64_t>& shape) const {
+  auto it = tensors.find(name);
+  if (it == tensors.end()) return model_error("tensor '" + name + "' is missing");
+  if (it->second.shape != shape) {
+    return model_error("tensor '" + name + "' has shape " + shape_text(it->second.shape) + ", expected " +
+                       shape_text(shape));
+  }
+  int64_t n = 1;
+  for (int64_t d : shape) n *= d;
+  if (static_cast<int64_t>(it->second.data.size()) != n) {
+    return model_error("tensor '" + name + "' holds " + std::to_string(it->second.data.size()) + " values, expected " +
+                       std::to_string(n));
+  }
+  return it->second.data.data();
+}
+
+TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed) {
+  TensorMap map;
+  const auto specs = expected_tensors(config);
+  const double depth = std::max(1, config.n_blocks() + config.encoder.n_layers + 1);
+  for (size_t t = 0; t < specs.size(); ++t) {
+    const TensorSpec& s = specs[t];
+    TensorMap::Tensor tensor;
+    tensor.shape = s.shape;
+    tensor.data.resize(static_cast<size_t>(s.numel()));
+    Rng rng(seed, t);
+    const int64_t fan_in = s.shape.size() >= 2 ? s.shape.back() : 1;
+    double scale = 1.0, offset = 0.0;
+    switch (s.role) {
+      case TensorRole::embedding:
+      case TensorRole::latent_query: scale = 1.0; break;
+      case TensorRole::linear:
+      case TensorRole::lm_head:
+      case TensorRole::gru_weight: scale = std::sqrt(3.0 / double(fan_in)); break;
+      case TensorRole::residual_out:
+      case TensorRole::extension_out: scale = std::sqrt(3.0 / double(fan_in)) / std::sqrt(depth); break;
+      case TensorRole::bias:
+      case TensorRole::gru_bias:
+      case TensorRole::extension_out_bias:
+      case TensorRole::norm_bias: scale = 0.1; break;
+      case TensorRole::norm_weight:
+        scale = 0.2;
+        offset = 1.0;
+        break;
+    }
+    for (float& v : tensor.data) v = static_cast<float>(offset + scale * (2.0 * rng.uniform() - 1.0));
+    map.tensors.emplace(s.name, std::move(tensor));
+  }
+  return map;
+}
+
+Result<ModelWeights> bind_weights(const ModelConfig& config, const TensorSource& source) {
+  MM_RETURN_IF_ERROR(validate_config(config));
+  const DecoderConfig& d = config.decoder;
+  const EncoderConfig& e = config.encoder;
+  const int64_t C = d.n_embd, I = d.intermediate_size, V = d.vocab_size;
+  const int64_t W = e.width, R = int64_t(e.mlp_ratio) * e.width, D = e.cond_dim;
+  Binder b(source);
+  ModelWeights w;
+
+  w.decoder.wte = b.get("transformer.wte.weight", {V, C});
+  w.decoder.lm_head = b.get("lm_head.weight", {V, C});
+  w.decoder.ln_f = b.get("transformer.ln_f.weight", {C});
+  for (int l = 0; l < config.n_levels(); ++l) {
+    const HourglassLevel& lv = d.levels[l];
+    const std::string hp = hourglass_prefix(l);
+    LevelWeights level;
+    for (int i = 0; i < lv.n_pre; ++i) level.pre.push_back(bind_block(b, hp + ".pre_layer." + std::to_string(i), C, I));
+    for (int i = 0; i < lv.n_post; ++i) level.post.push_back(bind_block(b, hp + ".post_layer." + std::to_string(i), C, I));
+    if (l + 1 < config.n_levels()) {
+      const int64_t K = lv.shorten;
+      level.down_w = b.get(hp + ".downsample.proj.weight", {C, K * C});
+      level.down_b = b.get(hp + ".downsample.proj.bias", {C});
+      level.up_w = b.get(hp + ".upsample.proj.weight", {K * C, C});
+      level.up_b = b.get(hp + ".upsample.proj.bias", {K * C});
+    }
+    w.decoder.levels.push_back(std::move(level));
+  }
+
+  const std::string ep = kEncoderPrefix;
+  EncoderWeights& en = w.encoder;
+  en.query = b.get(ep + ".query", {int64_t(e.n_latents) + 1, W});
+  en.input_proj_w = b.get(ep + ".input_proj.weight", {W, e.input_features()});
+  en.input_proj_b = b.get(ep + ".input_proj.bias", {W});
+  const std::string xp = ep + ".cross_attn";
+  en.x_ln_1_w = b.get(xp + ".ln_1.weight", {W});
+  en.x_ln_1_b = b.get(xp + ".ln_1.bias", {W});
+  en.x_ln_2_w = b.get(xp + ".ln_2.weight", {W});
+  en.x_ln_2_b = b.get(xp + ".ln_2.bias", {W});
+  en.x_ln_3_w = b.get(xp + ".ln_3.weight", {W});
+  en.x_ln_3_b = b.get(xp + ".ln_3.bias", {W});
+  en.x_c_q = b.get(xp + ".attn.c_q.weight", {W, W});
+  en.x_c_kv = b.get(xp + ".attn.c_kv.weight", {2 * W, W});
+  en.x_c_proj_w = b.get(xp + ".attn.c_proj.weight", {W, W});
+  en.x_c_proj_b = b.get(xp + ".attn.c_proj.bias", {W});
+  en.x_fc_w = b.get(xp + ".mlp.c_fc.weight", {R, W});
+  en.x_fc_b = b.get(xp + ".mlp.c_fc.bias", {R});
+  en.x_proj_w = b.get(xp + ".mlp.c_proj.weight", {W, R});
+  en.x_proj_b = b.get(xp + ".mlp.c_proj.bias", {W});
+  for (int i = 0; i < e.n_layers; ++i) {
+    const std::string p = ep + ".self_attn.resblocks." + std::to_string(i);
+    EncoderBlockWeights blk;
+    blk.ln_1_w = b.get(p + ".ln_1.weight", {W});
+    blk.ln_1_b = b.get(p + ".ln_1.bias", {W});
+    blk.ln_2_w = b.get(p + ".ln_2.weight", {W});
+    blk.ln_2_b = b.get(p + ".ln_2.bias", {W});
+    blk.c_qkv = b.get(p + ".attn.c_qkv.weight", {3 * W, W});
+    blk.c_proj_w = b.get(p + ".attn.c_proj.weight", {W, W});
+    blk.c_proj_b = b.get(p + ".attn.c_proj.bias", {W});
+    blk.fc_w = b.get(p + ".mlp.c_fc.weight", {R, W});
+    blk.fc_b = b.get(p + ".mlp.c_fc.bias", {R});
+    blk.proj_w = b.get(p + ".mlp.c_proj.weight", {W, R});
+    blk.proj_b = b.get(p + ".mlp.c_proj.bias", {W});
+    en.blocks.push_back(blk);
+  }
+  en.ln_post_w = b.get(ep + ".ln_post.weight", {W});
+  en.ln_post_b = b.get(ep + ".ln_post.bias", {W});
+  en.cond_head_proj_w = b.get("conditioner.cond_head_proj.weight", {D, W});
+  en.cond_head_proj_b = b.get("conditioner.cond_head_proj.bias", {D});
+  en.cond_proj_w = b.get("conditioner.cond_proj.weight", {D, W});
+  en.cond_proj_b = b.get("conditioner.cond_proj.bias", {D});
+  en.linear_w = b.get("linear.weight", {C, D});
+  en.linear_b = b.get("linear.bias", {C});
+  en.norm_w = b.get("norm.weight", {C});
+  en.norm_b = b.get("norm.bias", {C});
+  MM_RETURN_IF_ERROR(b.status());
+
+  if (config.extensions.global_condition || config.extensions.boundary_gru) {
+    return model_error("the MeshMosaic extensions (global_condition, boundary_gru) are not supported by this engine yet");
+  }
+  if (source.size() != b.n_bound()) {
+    return model_error("holds " + std::to_string(source.size()) + " tensors, the config uses " +
+                       std::to_string(b.n_bound()));
+  }
+  return w;
+}
+
+}  // namespace mm
