@@ -9,6 +9,7 @@
 
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/model/encoder.h"
+#include "meshmosaic/model/sampler.h"
 #include "meshmosaic/model/session.h"
 #include "naive_model.h"
 
@@ -276,6 +277,73 @@ TEST(Encoder, MatchesNaiveEncoder) {
   pts[7] = NAN;
   EXPECT_FALSE(encode_points(t.model, pts.data(), n, 1).ok());
   EXPECT_FALSE(encode_points(t.model, pts.data(), 0, 1).ok());
+}
+
+}  // namespace
+}  // namespace mm
+
+namespace mm {
+namespace {
+
+TEST(Generate, StopsAtEosBudgetOrEmptyMaskAndIsThreadIndependent) {
+  ModelConfig cfg = tiny();
+  cfg.decoder.n_embd = 128;
+  cfg.decoder.n_head = 4;
+  cfg.decoder.head_size = 32;
+  cfg.decoder.intermediate_size = 256;
+  const TestModel t = make_model(cfg, 30);
+  const Condition cond = random_condition(t.config, 17, 31);
+  const std::vector<int32_t> prompt = {t.config.vocab.bos};
+  const int eos = t.config.vocab.eos;
+
+  // The filter sees the sequence so far and forbids EOS: the budget stops it.
+  std::vector<std::vector<int32_t>> runs;
+  for (int threads : {1, 2}) {
+    auto session = Session::create(t.model, cond, threads);
+    ASSERT_TRUE(session.ok());
+    Sampler sampler({0.5f, 0, 1.0f, 99});
+    GenerateOptions opt;
+    opt.max_new_tokens = 120;  // crosses the slide at 90
+    int64_t expected_len = 1;
+    opt.filter = [&](std::span<const int32_t> seq, std::span<uint8_t> allowed) {
+      EXPECT_EQ(int64_t(seq.size()), expected_len++);
+      allowed[size_t(eos)] = 0;
+    };
+    auto gen = generate(*session, sampler, prompt, opt);
+    ASSERT_TRUE(gen.ok()) << gen.status().message();
+    EXPECT_EQ(gen->stop, StopReason::budget);
+    ASSERT_EQ(gen->tokens.size(), 120u);
+    for (int32_t tok : gen->tokens) EXPECT_NE(tok, eos);
+    runs.push_back(gen->tokens);
+  }
+  EXPECT_EQ(runs[0], runs[1]);
+
+  auto session = Session::create(t.model, cond, 1);
+  ASSERT_TRUE(session.ok());
+  Sampler sampler({0.5f, 0, 1.0f, 1});
+  GenerateOptions only_eos;
+  only_eos.filter = [&](std::span<const int32_t>, std::span<uint8_t> allowed) {
+    std::fill(allowed.begin(), allowed.end(), 0);
+    allowed[size_t(eos)] = 1;
+  };
+  auto gen = generate(*session, sampler, prompt, only_eos);
+  ASSERT_TRUE(gen.ok());
+  EXPECT_EQ(gen->stop, StopReason::eos);
+  EXPECT_EQ(gen->tokens, std::vector<int32_t>{eos});
+
+  GenerateOptions nothing;
+  nothing.filter = [](std::span<const int32_t>, std::span<uint8_t> allowed) { std::fill(allowed.begin(), allowed.end(), 0); };
+  gen = generate(*session, sampler, prompt, nothing);
+  ASSERT_TRUE(gen.ok());
+  EXPECT_EQ(gen->stop, StopReason::no_token);
+  EXPECT_TRUE(gen->tokens.empty());
+
+  GenerateOptions cancel;
+  cancel.on_token = [](int32_t, int64_t n) { return n < 5; };
+  gen = generate(*session, sampler, prompt, cancel);
+  ASSERT_TRUE(gen.ok());
+  EXPECT_EQ(gen->stop, StopReason::cancelled);
+  EXPECT_EQ(gen->tokens.size(), 5u);
 }
 
 }  // namespace

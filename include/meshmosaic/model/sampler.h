@@ -1,0 +1,73 @@
+// Token sampling (deepmesh-model.md §6) and the generation loop.
+//
+// With the defaults (temperature 0.5, no top-k, no top-p, no filter) a token is drawn from
+// softmax(logits / T) over the whole vocabulary, which is the distribution DeepMesh's float64
+// Gumbel-max trick samples from. The draw uses one number from a seeded counter-based RNG per
+// token, so the same seed and inputs give the same tokens at any thread count.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <span>
+#include <vector>
+
+#include "meshmosaic/core/random.h"
+#include "meshmosaic/core/status.h"
+#include "meshmosaic/model/session.h"
+
+namespace mm {
+
+struct SamplerOptions {
+  float temperature = 0.5f;  // 0 (or less) = greedy: the lowest-index maximum
+  int top_k = 0;             // keep the k most likely tokens; 0 = off
+  float top_p = 1.0f;        // keep the smallest most-likely set with mass >= top_p; 1 = off
+  uint64_t seed = 0;
+};
+
+class Sampler {
+ public:
+  explicit Sampler(const SamplerOptions& options = {});
+
+  // One token from `logits` (vocab) among the tokens with allowed[t] != 0 (`allowed` empty:
+  // all). Returns -1 when no token is allowed (or every allowed logit is -inf/NaN).
+  int32_t sample(std::span<const float> logits, std::span<const uint8_t> allowed = {});
+
+  const SamplerOptions& options() const { return options_; }
+
+ private:
+  SamplerOptions options_;
+  Rng rng_;
+  std::vector<int32_t> ids_;    // candidate tokens
+  std::vector<double> probs_;   // their probabilities
+};
+
+// The grammar mask hook: given the sequence so far (prompt included), clear allowed[t] for
+// every token t that may not come next (allowed arrives all ones, vocab-sized). The tokenizer's
+// "what may follow" function plugs in here; no filter reproduces DeepMesh.
+using TokenFilter = std::function<void(std::span<const int32_t> sequence, std::span<uint8_t> allowed)>;
+
+enum class StopReason {
+  eos,        // the sampler drew EOS (included in the tokens)
+  budget,     // max_new_tokens reached
+  no_token,   // the filter allowed no token
+  cancelled,  // on_token returned false
+};
+const char* stop_reason_name(StopReason reason);
+
+struct GenerateOptions {
+  int64_t max_new_tokens = 90000;  // token budget after the prompt
+  TokenFilter filter;              // optional
+  // Called after every drawn token with the count so far; return false to stop. Optional.
+  std::function<bool(int32_t token, int64_t n_generated)> on_token;
+};
+
+struct Generation {
+  std::vector<int32_t> tokens;  // generated tokens (EOS included when drawn), prompt excluded
+  StopReason stop = StopReason::budget;
+};
+
+// begin(prompt), then sample / step until EOS, the budget, no allowed token or cancellation.
+Result<Generation> generate(Session& session, Sampler& sampler, std::span<const int32_t> prompt,
+                            const GenerateOptions& options);
+
+}  // namespace mm
