@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "meshmosaic/core/random.h"
+#include "meshmosaic/weights/writer.h"
 
 namespace mm {
 
@@ -74,34 +74,13 @@ Result<const float*> TensorMap::f32(const std::string& name, const std::vector<i
 
 TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed) {
   TensorMap map;
-  const auto specs = expected_tensors(config);
-  const double depth = std::max(1, config.n_blocks() + config.encoder.n_layers + 1);
-  for (size_t t = 0; t < specs.size(); ++t) {
-    const TensorSpec& s = specs[t];
+  RandomInit init;
+  init.seed = seed;
+  for (const TensorSpec& s : expected_tensors(config)) {
     TensorMap::Tensor tensor;
     tensor.shape = s.shape;
     tensor.data.resize(static_cast<size_t>(s.numel()));
-    Rng rng(seed, t);
-    const int64_t fan_in = s.shape.size() >= 2 ? s.shape.back() : 1;
-    double scale = 1.0, offset = 0.0;
-    switch (s.role) {
-      case TensorRole::embedding:
-      case TensorRole::latent_query: scale = 1.0; break;
-      case TensorRole::linear:
-      case TensorRole::lm_head:
-      case TensorRole::gru_weight: scale = std::sqrt(3.0 / double(fan_in)); break;
-      case TensorRole::residual_out:
-      case TensorRole::extension_out: scale = std::sqrt(3.0 / double(fan_in)) / std::sqrt(depth); break;
-      case TensorRole::bias:
-      case TensorRole::gru_bias:
-      case TensorRole::extension_out_bias:
-      case TensorRole::norm_bias: scale = 0.1; break;
-      case TensorRole::norm_weight:
-        scale = 0.2;
-        offset = 1.0;
-        break;
-    }
-    for (float& v : tensor.data) v = static_cast<float>(offset + scale * (2.0 * rng.uniform() - 1.0));
+    random_tensor_values(config, init, s, tensor.data.data());
     map.tensors.emplace(s.name, std::move(tensor));
   }
   return map;

@@ -73,12 +73,12 @@ int32_t Sampler::sample(std::span<const float> logits, std::span<const uint8_t> 
   return ids_.back();
 }
 
-const char* stop_reason_name(StopReason reason) {
+const char* generate_stop_name(GenerateStop reason) {
   switch (reason) {
-    case StopReason::eos: return "eos";
-    case StopReason::budget: return "budget";
-    case StopReason::no_token: return "no_token";
-    case StopReason::cancelled: return "cancelled";
+    case GenerateStop::eos: return "eos";
+    case GenerateStop::budget: return "budget";
+    case GenerateStop::no_token: return "no_token";
+    case GenerateStop::cancelled: return "cancelled";
   }
   return "?";
 }
@@ -97,20 +97,20 @@ Result<Generation> generate(Session& session, Sampler& sampler, std::span<const 
     }
     const int32_t token = sampler.sample(logits, allowed);
     if (token < 0) {
-      gen.stop = StopReason::no_token;
+      gen.stop = GenerateStop::no_token;
       return gen;
     }
     gen.tokens.push_back(token);
     if (options.on_token && !options.on_token(token, static_cast<int64_t>(gen.tokens.size()))) {
-      gen.stop = StopReason::cancelled;
+      gen.stop = GenerateStop::cancelled;
       return gen;
     }
     if (token == config.vocab.eos) {
-      gen.stop = StopReason::eos;
+      gen.stop = GenerateStop::eos;
       return gen;
     }
     if (i + 1 >= options.max_new_tokens) {
-      gen.stop = StopReason::budget;
+      gen.stop = GenerateStop::budget;
       return gen;
     }
     MM_ASSIGN_OR_RETURN(logits, session.step(token));

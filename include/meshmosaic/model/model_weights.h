@@ -38,8 +38,8 @@ class TensorMap : public TensorSource {
   size_t size() const override { return tensors.size(); }
 };
 
-// Every tensor of `config` (expected_tensors) with values drawn from a seeded uniform
-// distribution scaled per role, so activations stay O(1) through deep stacks.
+// Every tensor of `config` (expected_tensors) with the same deterministic random values
+// `meshmosaic-weights random --seed` writes (random_tensor_values).
 TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed);
 
 struct BlockWeights {
