@@ -14,8 +14,8 @@ layouts (head-interleaved q/k/v of lit-gpt and Michelangelo), and computes, with
 so that the logits after token p of an incremental decoder equal
 forward(sd, cfg, tokens[s(p):p + 1], cond, s(p))[-1].
 
-load_mmw(path) reads a .mmw file (through mmw.py, the format's Python reader) and undoes the
-three q/k/v re-layouts of weights-format/SPEC.md §6.4, giving back checkpoint layouts.
+load_mmw(path) reads a .mmw file and undoes the three q/k/v re-layouts of
+weights-format/SPEC.md §6.4, giving back checkpoint layouts.
 
 Command line:
   reference_model.py bench --model M.mmw [--tokens 4501] [--threads 2] [--repeats 1]
@@ -23,8 +23,12 @@ Command line:
 """
 
 import argparse
+import json
 import math
+import os
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -269,24 +273,40 @@ def from_mmw_layout(name, w, cfg):
     return w
 
 
-def load_mmw(path):
-    """(state dict in checkpoint layouts, Config, raw config dict) from a .mmw file."""
-    import mmw  # weights-format/mmw.py
+def read_mmw_tensors(path, weights_tool=None):
+    """(config dict, {name: float32 ndarray}) of a .mmw file, read through the weights module's
+    own tool (`meshmosaic-weights info --json` for the index, `dump` for the values as f32)."""
+    tool = weights_tool or os.path.join(os.environ.get("MESHMOSAIC_BUILD_DIR", "."), "meshmosaic-weights")
+    info = json.loads(subprocess.run([tool, "info", "--json", path], check=True, capture_output=True).stdout)
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = os.path.join(tmp, "values.f32")
+        subprocess.run([tool, "dump", path, "-o", raw], check=True, capture_output=True)
+        values = np.fromfile(raw, dtype="<f4")
+    tensors, at = {}, 0
+    for t in info["tensors"]:
+        n = int(np.prod(t["shape"], dtype=np.int64))
+        tensors[t["name"]] = values[at:at + n].reshape(t["shape"])
+        at += n
+    assert at == values.size, "dump size does not match the tensor index"
+    return info["config"], tensors
 
-    f = mmw.read(path)
-    cfg = Config(f.config)
+
+def load_mmw(path, weights_tool=None):
+    """(state dict in checkpoint layouts, Config, raw config dict) from a .mmw file."""
+    config, tensors = read_mmw_tensors(path, weights_tool)
+    cfg = Config(config)
     sd = {}
-    for name, array in f.tensors.items():
+    for name, array in tensors.items():
         t = torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32))
         sd[name] = from_mmw_layout(name, t, cfg).contiguous()
-    return sd, cfg, f.config
+    return sd, cfg, config
 
 
 # ---- command line ---------------------------------------------------------------------------------
 
 def bench(args):
     torch.set_num_threads(args.threads)
-    sd, cfg, _ = load_mmw(args.model)
+    sd, cfg, _ = load_mmw(args.model, args.weights_tool)
     g = torch.Generator().manual_seed(1)
     tokens = torch.randint(0, cfg.vocab_size, (args.tokens,), generator=g)
     cond = torch.randn(cfg.n_latents + 1, cfg.n_embd, generator=g)
@@ -307,6 +327,7 @@ def main(argv):
     b.add_argument("--tokens", type=int, default=4501)
     b.add_argument("--threads", type=int, default=2)
     b.add_argument("--repeats", type=int, default=1)
+    b.add_argument("--weights-tool", default=None, help="path of meshmosaic-weights (default $MESHMOSAIC_BUILD_DIR/...)")
     args = ap.parse_args(argv)
     if args.cmd == "bench":
         bench(args)

@@ -1,0 +1,36 @@
+// meshmosaic-probe: raw encoder / condition / incremental-logit dumps for parity checks.
+// Argument parsing only; the work is run_probe (src/model/probe.cpp).
+#include <CLI/CLI.hpp>
+
+#include "meshmosaic/core/cli.h"
+#include "meshmosaic/model/probe.h"
+
+namespace {
+constexpr const char* kTool = "meshmosaic-probe";
+}
+
+int main(int argc, char** argv) {
+  CLI::App app{"meshmosaic-probe: run the encoder on a point file and incremental decoding over a token file, "
+               "writing raw little-endian float32 outputs (one row of vocab logits per input token)"};
+  app.set_version_flag("--version", std::string(kTool) + " " + mm::version_string());
+  mm::ProbeOptions o;
+  app.add_option("--model", o.model_path, ".mmw model file")->required();
+  app.add_option("--points", o.points_path, "point file: one 'x y z nx ny nz' per line, used as given")->required();
+  app.add_option("--tokens", o.tokens_path, "token file: whitespace-separated ids, usually starting with BOS")->required();
+  app.add_option("--logits", o.logits_path, "output: (n_tokens, vocab) float32, row i = logits after token i")->required();
+  app.add_option("--cond", o.cond_path, "output: the condition (n_latents + 1, n_embd) float32");
+  app.add_option("--latents", o.latents_path, "output: the encoder output (n_latents + 1, width) float32");
+  app.add_option("--threads", o.n_threads, "threads (default 1)")->check(CLI::Range(1, 1024));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    return mm::report_error(kTool, mm::usage_error(std::string(e.what()) + " (see --help)"));
+  }
+  const mm::Status s = mm::run_probe(o);
+  if (!s.ok()) return mm::report_error(kTool, s);
+  return 0;
+}

@@ -1,0 +1,154 @@
+#include "meshmosaic/model/probe.h"
+
+#include <unistd.h>
+
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "meshmosaic/model/encoder.h"
+#include "meshmosaic/model/loader.h"
+#include "meshmosaic/model/session.h"
+#include "meshmosaic/tokenizer/token_io.h"
+
+namespace mm {
+
+namespace {
+
+constexpr int64_t kMaxPoints = int64_t(1) << 24;
+constexpr int64_t kMaxPointFileBytes = int64_t(4) << 30;
+
+// A raw f32 output written to "<path>.tmp.<pid>" and renamed by commit(); removed otherwise.
+class F32Output {
+ public:
+  F32Output() = default;
+  F32Output(const F32Output&) = delete;
+  F32Output& operator=(const F32Output&) = delete;
+  ~F32Output() {
+    if (file_) std::fclose(file_);
+    if (!tmp_.empty() && !committed_) std::remove(tmp_.c_str());
+  }
+
+  Status open(const std::string& path) {
+    path_ = path;
+    tmp_ = path + ".tmp." + std::to_string(::getpid());
+    file_ = std::fopen(tmp_.c_str(), "wb");
+    if (!file_) {
+      tmp_.clear();
+      return input_error(path + ": cannot create the output file");
+    }
+    return {};
+  }
+  bool is_open() const { return file_ != nullptr; }
+  Status write(const float* data, size_t n) {
+    if (std::fwrite(data, sizeof(float), n, file_) != n) return internal_error(path_ + ": write failed");
+    return {};
+  }
+  Status commit() {
+    const bool ok = std::fclose(file_) == 0;
+    file_ = nullptr;
+    if (!ok || std::rename(tmp_.c_str(), path_.c_str()) != 0) return internal_error(path_ + ": write failed");
+    committed_ = true;
+    return {};
+  }
+
+ private:
+  std::string path_, tmp_;
+  std::FILE* file_ = nullptr;
+  bool committed_ = false;
+};
+
+static_assert(sizeof(float) == 4, "float32 outputs");
+
+}  // namespace
+
+Result<std::vector<float>> read_points_text(const std::string& path, int n_columns) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) return input_error(path + ": cannot open the point file");
+  const std::streamoff size = in.tellg();
+  if (size < 0 || size > kMaxPointFileBytes) return input_error(path + ": point file too large");
+  in.seekg(0);
+  std::string text(static_cast<size_t>(size), '\0');
+  if (!in.read(text.data(), size)) return input_error(path + ": cannot read the point file");
+
+  std::vector<float> points;
+  int64_t line_no = 0;
+  size_t pos = 0;
+  while (pos < text.size()) {
+    size_t end = text.find('\n', pos);
+    if (end == std::string::npos) end = text.size();
+    ++line_no;
+    const char* p = text.data() + pos;
+    const char* e = text.data() + end;
+    pos = end + 1;
+    int n = 0;
+    while (true) {
+      while (p < e && (*p == ' ' || *p == '\t' || *p == '\r')) ++p;
+      if (p == e) break;
+      float v = 0.0f;
+      const char* start = (*p == '+') ? p + 1 : p;  // from_chars rejects a leading '+'
+      const auto r = std::from_chars(start, e, v);
+      if (r.ec != std::errc() || (r.ptr < e && *r.ptr != ' ' && *r.ptr != '\t' && *r.ptr != '\r')) {
+        return input_error(path + ":" + std::to_string(line_no) + ": not a number: '" +
+                           std::string(p, std::min<size_t>(size_t(e - p), 32)) + "'");
+      }
+      if (!std::isfinite(v)) return input_error(path + ":" + std::to_string(line_no) + ": non-finite value");
+      if (++n > n_columns) break;
+      points.push_back(v);
+      p = r.ptr;
+    }
+    if (n == 0) continue;
+    if (n != n_columns) {
+      return input_error(path + ":" + std::to_string(line_no) + ": expected " + std::to_string(n_columns) +
+                         " values (x y z and " + std::to_string(n_columns - 3) + " point features), found " +
+                         (n > n_columns ? "more" : std::to_string(n)));
+    }
+    if (int64_t(points.size()) / n_columns > kMaxPoints) {
+      return input_error(path + ": more than " + std::to_string(kMaxPoints) + " points");
+    }
+  }
+  if (points.empty()) return input_error(path + ": no points");
+  return points;
+}
+
+Status run_probe(const ProbeOptions& o) {
+  MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(o.model_path));
+  const Model& model = loaded.model;
+  const ModelConfig& config = model.config();
+  const int n_columns = 3 + config.encoder.point_feats;
+  MM_ASSIGN_OR_RETURN(std::vector<float> points, read_points_text(o.points_path, n_columns));
+  MM_ASSIGN_OR_RETURN(std::vector<Token> tokens, read_tokens(o.tokens_path));
+  if (tokens.empty()) return input_error(o.tokens_path + ": no tokens");
+  for (size_t i = 0; i < tokens.size(); ++i) {
+    if (tokens[i] < 0 || tokens[i] >= config.decoder.vocab_size) {
+      return input_error(o.tokens_path + ": token " + std::to_string(i) + " (" + std::to_string(tokens[i]) +
+                         ") is outside the vocabulary [0, " + std::to_string(config.decoder.vocab_size) + ")");
+    }
+  }
+  F32Output logits_out, cond_out, latents_out;
+  MM_RETURN_IF_ERROR(logits_out.open(o.logits_path));
+  if (!o.cond_path.empty()) MM_RETURN_IF_ERROR(cond_out.open(o.cond_path));
+  if (!o.latents_path.empty()) MM_RETURN_IF_ERROR(latents_out.open(o.latents_path));
+
+  const int64_t n_points = int64_t(points.size()) / n_columns;
+  MM_ASSIGN_OR_RETURN(std::vector<float> latents, encode_points(model, points.data(), n_points, o.n_threads));
+  const Condition cond = project_condition(model, latents.data(), o.n_threads);
+  if (latents_out.is_open()) MM_RETURN_IF_ERROR(latents_out.write(latents.data(), latents.size()));
+  if (cond_out.is_open()) MM_RETURN_IF_ERROR(cond_out.write(cond.data.data(), cond.data.size()));
+
+  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads));
+  MM_ASSIGN_OR_RETURN(std::span<const float> logits, session.begin(std::span<const Token>(tokens.data(), 1)));
+  MM_RETURN_IF_ERROR(logits_out.write(logits.data(), logits.size()));
+  for (size_t i = 1; i < tokens.size(); ++i) {
+    MM_ASSIGN_OR_RETURN(logits, session.step(tokens[i]));
+    MM_RETURN_IF_ERROR(logits_out.write(logits.data(), logits.size()));
+  }
+  MM_RETURN_IF_ERROR(logits_out.commit());
+  if (cond_out.is_open()) MM_RETURN_IF_ERROR(cond_out.commit());
+  if (latents_out.is_open()) MM_RETURN_IF_ERROR(latents_out.commit());
+  return {};
+}
+
+}  // namespace mm
