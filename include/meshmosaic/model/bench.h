@@ -1,0 +1,51 @@
+// What `meshmosaic-bench` measures, as a library call: encoder time, prefill throughput (one
+// batched pass over a window-rebuild-sized prompt), decoding speed at short, mid and full-window
+// context, the memory read bandwidth and the resulting roofline fraction, and resident memory.
+#pragma once
+
+#include <string>
+
+#include "meshmosaic/core/status.h"
+
+namespace mm {
+
+struct BenchOptions {
+  std::string model_path;
+  int n_threads = 1;
+  int decode_steps = 90;      // steps timed per context (a multiple of the hourglass stride is fair)
+  int prefill_tokens = 0;     // 0: window − slide + 1 (the rebuild length, 4501 for DeepMesh)
+  int n_points = 0;           // 0: the config's n_points
+  bool full_window = true;    // also time decoding near the end of a full window (needs a long prefill)
+  double bandwidth_gib = 2.0; // buffer of the bandwidth measurement
+};
+
+struct DecodeFigure {
+  int64_t context = 0;          // attended level-0 tokens at the first timed step
+  double tokens_per_s = 0.0;
+  double bytes_per_token = 0.0;  // weights + KV cache + condition K/V read per token (average)
+  double roofline_fraction = 0.0;
+};
+
+struct BenchResult {
+  std::string isa;
+  int n_threads = 1;
+  double encoder_seconds = 0.0;
+  int n_points = 0;
+  int prefill_tokens = 0;
+  double prefill_seconds = 0.0;
+  double prefill_tokens_per_s = 0.0;
+  DecodeFigure short_ctx, mid_ctx, full_ctx;  // full_ctx.context == 0 when skipped
+  double read_bandwidth = 0.0;   // bytes/s
+  double weight_bytes_per_token = 0.0;
+  int64_t peak_rss_bytes = 0;
+  int64_t rss_file_bytes = 0;    // resident pages of the mapped model file (shared, not copied)
+  int64_t rss_anon_bytes = 0;    // private memory: KV caches, scratch, condition
+  int64_t model_file_bytes = 0;
+
+  std::string to_json() const;
+  std::string to_table() const;
+};
+
+Result<BenchResult> run_bench(const BenchOptions& options);
+
+}  // namespace mm

@@ -1,0 +1,182 @@
+#include "meshmosaic/model/bench.h"
+
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "meshmosaic/core/random.h"
+#include "meshmosaic/kernels/bandwidth.h"
+#include "meshmosaic/kernels/kernels.h"
+#include "meshmosaic/model/encoder.h"
+#include "meshmosaic/model/loader.h"
+#include "meshmosaic/model/session.h"
+
+namespace mm {
+
+namespace {
+
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+int64_t status_kb(const char* key) {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  const std::string k = std::string(key) + ":";
+  while (std::getline(in, line)) {
+    if (line.rfind(k, 0) == 0) return std::atoll(line.c_str() + k.size());
+  }
+  return 0;
+}
+
+std::vector<int32_t> random_tokens(int n, int vocab, int bos, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<int32_t> t(static_cast<size_t>(n));
+  t[0] = bos;
+  // Real ids only (no BOS/EOS): the engine does not care, but it keeps the sequence plausible.
+  for (int i = 1; i < n; ++i) t[i] = static_cast<int32_t>(rng.below(uint64_t(vocab - 2)));
+  return t;
+}
+
+// Times `steps` single-token steps continuing `session` (roofline fraction filled in later).
+Result<DecodeFigure> time_steps(Session& session, int steps, double weight_bytes, uint64_t seed) {
+  const ModelConfig& c = session.model().config();
+  Rng rng(seed);
+  DecodeFigure f;
+  f.context = window_start(c.decoder, session.n_tokens()) > 0 ? session.n_tokens() - window_start(c.decoder, session.n_tokens()) + 1
+                                                                  : session.n_tokens() + 1;
+  double kv = 0.0;
+  const double t0 = now_seconds();
+  for (int i = 0; i < steps; ++i) {
+    MM_RETURN_IF_ERROR(session.step(static_cast<int32_t>(rng.below(uint64_t(c.decoder.vocab_size - 2)))).status());
+    kv += session.last_step_kv_bytes();
+  }
+  const double dt = now_seconds() - t0;
+  f.tokens_per_s = steps / dt;
+  f.bytes_per_token = weight_bytes + kv / steps;
+  return f;
+}
+
+nlohmann::json figure_json(const DecodeFigure& f) {
+  return {{"context", f.context},
+          {"tokens_per_s", f.tokens_per_s},
+          {"bytes_per_token", f.bytes_per_token},
+          {"roofline_fraction", f.roofline_fraction}};
+}
+
+}  // namespace
+
+Result<BenchResult> run_bench(const BenchOptions& o) {
+  BenchResult r;
+  r.isa = kernels::isa_name(kernels::active_isa());
+  r.n_threads = o.n_threads;
+  MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(o.model_path));
+  const Model& model = loaded.model;
+  const ModelConfig& c = model.config();
+  const DecoderConfig& d = c.decoder;
+  r.model_file_bytes = static_cast<int64_t>(loaded.file.file_size());
+  if (o.decode_steps < 1) return usage_error("--steps must be at least 1");
+  r.prefill_tokens = o.prefill_tokens > 0 ? o.prefill_tokens : d.window - d.slide + 1;
+  if (r.prefill_tokens > d.window) return usage_error("--prefill-tokens is larger than the window");
+
+  r.weight_bytes_per_token = model.decode_weight_bytes_per_token();
+
+  // Encoder on a random cloud of the configured size.
+  r.n_points = o.n_points > 0 ? o.n_points : c.encoder.n_points;
+  std::vector<float> points(size_t(r.n_points) * (3 + c.encoder.point_feats));
+  Rng rng(1);
+  for (float& v : points) v = static_cast<float>(rng.uniform() * 1.9 - 0.95);
+  double t0 = now_seconds();
+  MM_ASSIGN_OR_RETURN(Condition cond, encode_condition(model, points.data(), r.n_points, o.n_threads));
+  r.encoder_seconds = now_seconds() - t0;
+
+  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads));
+  // Short context: from [BOS].
+  const std::vector<int32_t> bos = {c.vocab.bos};
+  MM_RETURN_IF_ERROR(session.begin(bos).status());
+  MM_ASSIGN_OR_RETURN(r.short_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 2));
+
+  // Prefill of a rebuild-sized prompt, then decoding after it.
+  const auto prompt = random_tokens(r.prefill_tokens, d.vocab_size, c.vocab.bos, 3);
+  t0 = now_seconds();
+  MM_RETURN_IF_ERROR(session.begin(prompt).status());
+  r.prefill_seconds = now_seconds() - t0;
+  r.prefill_tokens_per_s = r.prefill_tokens / r.prefill_seconds;
+  if (r.prefill_tokens + o.decode_steps <= d.window) {
+    MM_ASSIGN_OR_RETURN(r.mid_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 4));
+  }
+
+  // Full window: prefill up to window − steps, then step to the window's end.
+  if (o.full_window && d.window - o.decode_steps >= 1) {
+    const auto long_prompt = random_tokens(d.window - o.decode_steps, d.vocab_size, c.vocab.bos, 5);
+    MM_RETURN_IF_ERROR(session.begin(long_prompt).status());
+    MM_ASSIGN_OR_RETURN(r.full_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 6));
+  }
+
+  struct rusage ru {};
+  getrusage(RUSAGE_SELF, &ru);
+  r.peak_rss_bytes = int64_t(ru.ru_maxrss) * 1024;
+  r.rss_file_bytes = status_kb("RssFile") * 1024;
+  r.rss_anon_bytes = status_kb("RssAnon") * 1024;
+
+  // Last, so that its buffer does not count in the peak resident memory above.
+  r.read_bandwidth = kernels::measure_read_bandwidth(size_t(o.bandwidth_gib * double(1 << 30)), o.n_threads);
+  for (DecodeFigure* f : {&r.short_ctx, &r.mid_ctx, &r.full_ctx}) {
+    if (f->context > 0) f->roofline_fraction = f->tokens_per_s * f->bytes_per_token / r.read_bandwidth;
+  }
+  return r;
+}
+
+std::string BenchResult::to_json() const {
+  nlohmann::json j = {{"isa", isa},
+                      {"threads", n_threads},
+                      {"decode_tokens_per_s", short_ctx.tokens_per_s},
+                      {"decode_tokens_per_s_full_window", full_ctx.tokens_per_s},
+                      {"prefill_tokens_per_s", prefill_tokens_per_s},
+                      {"prefill_tokens", prefill_tokens},
+                      {"prefill_seconds", prefill_seconds},
+                      {"encoder_seconds", encoder_seconds},
+                      {"encoder_points", n_points},
+                      {"peak_rss_bytes", peak_rss_bytes},
+                      {"rss_file_bytes", rss_file_bytes},
+                      {"rss_anon_bytes", rss_anon_bytes},
+                      {"model_file_bytes", model_file_bytes},
+                      {"read_bandwidth_bytes_per_s", read_bandwidth},
+                      {"weight_bytes_per_token", weight_bytes_per_token},
+                      {"decode_short", figure_json(short_ctx)},
+                      {"decode_mid", figure_json(mid_ctx)},
+                      {"decode_full_window", figure_json(full_ctx)}};
+  return j.dump(2);
+}
+
+std::string BenchResult::to_table() const {
+  char buf[4096];
+  std::ostringstream s;
+  std::snprintf(buf, sizeof(buf), "isa %s, %d threads; read bandwidth %.1f GB/s; weights read per token %.1f MB\n",
+                isa.c_str(), n_threads, read_bandwidth * 1e-9, weight_bytes_per_token * 1e-6);
+  s << buf;
+  std::snprintf(buf, sizeof(buf), "encoder (%d points)        %9.3f s\n", n_points, encoder_seconds);
+  s << buf;
+  std::snprintf(buf, sizeof(buf), "prefill (%d tokens)       %9.1f tokens/s (%.2f s)\n", prefill_tokens,
+                prefill_tokens_per_s, prefill_seconds);
+  s << buf;
+  s << "decode         context   tokens/s   MB/token   roofline tokens/s   fraction\n";
+  for (auto [name, f] : {std::pair<const char*, const DecodeFigure*>{"short", &short_ctx}, {"mid", &mid_ctx},
+                         {"full window", &full_ctx}}) {
+    if (f->context == 0) continue;
+    std::snprintf(buf, sizeof(buf), "  %-12s %7lld %10.2f %10.1f %19.2f %10.2f\n", name, static_cast<long long>(f->context),
+                  f->tokens_per_s, f->bytes_per_token * 1e-6, read_bandwidth / f->bytes_per_token, f->roofline_fraction);
+    s << buf;
+  }
+  std::snprintf(buf, sizeof(buf), "memory: peak RSS %.2f GiB (model file %.2f GiB; resident now: file-backed %.2f GiB, private %.2f GiB)\n",
+                peak_rss_bytes / 1073741824.0, model_file_bytes / 1073741824.0, rss_file_bytes / 1073741824.0,
+                rss_anon_bytes / 1073741824.0);
+  s << buf;
+  return s.str();
+}
+
+}  // namespace mm
