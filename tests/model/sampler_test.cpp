@@ -75,3 +75,74 @@ TEST(Sampler, NonFiniteLogitsAreNeverDrawn) {
 
 }  // namespace
 }  // namespace mm
+
+#include "meshmosaic/model/grammar_filter.h"
+#include "meshmosaic/model/model.h"
+#include "meshmosaic/model/session.h"
+#include "meshmosaic/tokenizer/grammar.h"
+
+namespace mm {
+namespace {
+
+TEST(GrammarFilter, GeneratedStreamsFollowTheGrammar) {
+  ModelConfig cfg = *preset_config("tiny");
+  TensorMap tensors = random_tensor_map(cfg, 5);
+  auto weights = bind_weights(cfg, tensors);
+  ASSERT_TRUE(weights.ok());
+  auto model = Model::create(cfg, *weights);
+  ASSERT_TRUE(model.ok());
+  Condition cond;
+  cond.n_tokens = 3;
+  cond.n_embd = cfg.decoder.n_embd;
+  cond.data.assign(size_t(3) * cond.n_embd, 0.3f);
+  int total = 0;
+  for (uint64_t seed = 0; seed < 4; ++seed) {
+    auto session = Session::create(*model, cond, 1);
+    ASSERT_TRUE(session.ok());
+    // A prefix of 3 arbitrary tokens before BOS, as MeshMosaic's boundary prefix: the grammar
+    // starts after the prompt.
+    const std::vector<int32_t> prompt = {700, 65, 3, cfg.vocab.bos};
+    Sampler sampler({1.0f, 0, 1.0f, seed});
+    GenerateOptions opt;
+    opt.max_new_tokens = 150;
+    opt.filter = make_grammar_filter(int64_t(prompt.size()));
+    auto gen = generate(*session, sampler, prompt, opt);
+    ASSERT_TRUE(gen.ok());
+    ASSERT_FALSE(gen->tokens.empty());
+    // Without the mask a random model draws BOS / stray tokens almost surely within 150 draws;
+    // with it, the whole stream replays through the grammar.
+    std::vector<int32_t> stream = {cfg.vocab.bos};
+    stream.insert(stream.end(), gen->tokens.begin(), gen->tokens.end());
+    auto g = TokenGrammar::from_prefix(stream);
+    EXPECT_TRUE(g.ok()) << g.status().message();
+    for (int32_t t : gen->tokens) EXPECT_NE(t, cfg.vocab.bos);
+    total += int(gen->tokens.size());
+  }
+  EXPECT_GT(total, 40);
+}
+
+TEST(GrammarFilter, WithoutTheFilterRandomModelsBreakTheGrammar) {
+  // The control for the test above: the same setup without the mask produces a stream the
+  // grammar rejects, so the test above can fail.
+  ModelConfig cfg = *preset_config("tiny");
+  TensorMap tensors = random_tensor_map(cfg, 5);
+  auto model = Model::create(cfg, *bind_weights(cfg, tensors));
+  ASSERT_TRUE(model.ok());
+  Condition cond;
+  cond.n_tokens = 3;
+  cond.n_embd = cfg.decoder.n_embd;
+  cond.data.assign(size_t(3) * cond.n_embd, 0.3f);
+  auto session = Session::create(*model, cond, 1);
+  ASSERT_TRUE(session.ok());
+  Sampler sampler({1.0f, 0, 1.0f, 0});
+  GenerateOptions opt;
+  opt.max_new_tokens = 150;
+  auto gen = generate(*session, sampler, std::vector<int32_t>{cfg.vocab.bos}, opt);
+  ASSERT_TRUE(gen.ok());
+  std::vector<int32_t> stream = {cfg.vocab.bos};
+  stream.insert(stream.end(), gen->tokens.begin(), gen->tokens.end());
+  EXPECT_FALSE(TokenGrammar::from_prefix(stream).ok());
+}
+
+}  // namespace
+}  // namespace mm
