@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "OpenMP threads (default: all)");
   auto* json_flag = app.add_flag("--json", as_json, "print JSON instead of a table");
   app.add_flag("--csv", as_csv, "print a CSV header line and a value line")->excludes(json_flag);
-  app.set_version_flag("--version", std::string(mm::version_string()));
+  app.set_version_flag("--version", std::string(kTool) + " " + mm::version_string());
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -44,7 +44,7 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    return mm::report_error(kTool, mm::usage_error(e.what()));
+    return mm::report_error(kTool, mm::usage_error(std::string(e.what()) + " (see --help)"));
   }
 
   mm::EvalOptions options;

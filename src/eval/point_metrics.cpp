@@ -113,17 +113,78 @@ PointTree::Neighbor PointTree::nearest(const Vec3& q) const {
   return best;
 }
 
+PointTree::Neighbor PointTree::nearest(const Vec3& q, int32_t hint) const {
+  uint32_t index = static_cast<uint32_t>(hint);
+  double squared_distance = (points_[static_cast<size_t>(hint)] - q).squaredNorm();
+  nanoflann::KNNResultSet<double, uint32_t> set(1);
+  set.init(&index, &squared_distance);
+  set.addPoint(squared_distance, index);
+  const double query[3] = {q.x(), q.y(), q.z()};
+  index_->findNeighbors(set, query, NanoflannSearchParams());
+  Neighbor best;
+  best.index = static_cast<int32_t>(index);
+  best.squared_distance = squared_distance;
+  return best;
+}
+
+namespace {
+
+// Spreads the low 21 bits of x to every third bit.
+uint64_t spread_bits(uint64_t x) {
+  x &= 0x1fffff;
+  x = (x | x << 32) & 0x1f00000000ffffULL;
+  x = (x | x << 16) & 0x1f0000ff0000ffULL;
+  x = (x | x << 8) & 0x100f00f00f00f00fULL;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
+  x = (x | x << 2) & 0x1249249249249249ULL;
+  return x;
+}
+
+// Query indices sorted along a Morton curve over the queries' bounding box (ties by index).
+std::vector<int32_t> morton_order(const std::vector<Vec3>& points) {
+  Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (const Vec3& p : points) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const Vec3 extent = (hi - lo).cwiseMax(Vec3::Constant(1e-300));
+  std::vector<std::pair<uint64_t, int32_t>> keyed(points.size());  // (n) (code, index)
+  for (size_t i = 0; i < points.size(); ++i) {
+    uint64_t code = 0;
+    for (int axis = 0; axis < 3; ++axis) {
+      const double t = std::clamp((points[i][axis] - lo[axis]) / extent[axis], 0.0, 1.0);
+      code |= spread_bits(static_cast<uint64_t>(t * 2097151.0)) << axis;
+    }
+    keyed[i] = {code, static_cast<int32_t>(i)};
+  }
+  std::sort(keyed.begin(), keyed.end());
+  std::vector<int32_t> order(points.size());  // (n)
+  for (size_t i = 0; i < keyed.size(); ++i) order[i] = keyed[i].second;
+  return order;
+}
+
+constexpr int64_t kNearestBlock = 256;  // queries per block; fixed, so results ignore threads
+
+}  // namespace
+
 NearestPass nearest_pass(const PointTree& target, const std::vector<Vec3>& query, int threads) {
   NearestPass pass;
   pass.distance.assign(query.size(), std::numeric_limits<double>::infinity());
   pass.index.assign(query.size(), -1);
-  if (target.size() == 0) return pass;
+  if (target.size() == 0 || query.empty()) return pass;
+  const std::vector<int32_t> order = morton_order(query);
   const int64_t n = static_cast<int64_t>(query.size());
-#pragma omp parallel for num_threads(resolve_threads(threads)) schedule(dynamic, 512)
-  for (int64_t i = 0; i < n; ++i) {
-    const PointTree::Neighbor nb = target.nearest(query[static_cast<size_t>(i)]);
-    pass.distance[static_cast<size_t>(i)] = std::sqrt(nb.squared_distance);
-    pass.index[static_cast<size_t>(i)] = nb.index;
+  const int64_t n_blocks = (n + kNearestBlock - 1) / kNearestBlock;
+#pragma omp parallel for num_threads(resolve_threads(threads)) schedule(dynamic, 4)
+  for (int64_t b = 0; b < n_blocks; ++b) {
+    int32_t hint = -1;
+    for (int64_t k = b * kNearestBlock; k < std::min(n, (b + 1) * kNearestBlock); ++k) {
+      const size_t i = static_cast<size_t>(order[static_cast<size_t>(k)]);
+      const PointTree::Neighbor nb = hint < 0 ? target.nearest(query[i]) : target.nearest(query[i], hint);
+      pass.distance[i] = std::sqrt(nb.squared_distance);
+      pass.index[i] = nb.index;
+      hint = nb.index;
+    }
   }
   return pass;
 }

@@ -59,8 +59,11 @@ class PointTree {
   const std::vector<Vec3>& points() const { return points_; }
 
   // The nearest point to q. Among equidistant points the tree's visiting order decides, which is
-  // fixed for a given point set.
+  // fixed for a given point set (and hint).
   Neighbor nearest(const Vec3& q) const;
+  // The same search started from a known point (an upper bound that prunes most of the tree when
+  // it is close, e.g. the answer for a nearby query). hint must be a valid index.
+  Neighbor nearest(const Vec3& q, int32_t hint) const;
 
   // Whether some point p with |p - q|^2 <= radius_squared satisfies pred(index). Stops at the first
   // one found. The boundary is included, as in a ball query (sklearn query_radius).
@@ -104,6 +107,8 @@ class PointTree {
 };
 
 // One direction of the nearest-neighbour pass: for each query point, its nearest target point.
+// Queries run in Morton order in fixed blocks, each query hinted with its predecessor's answer;
+// the block layout does not depend on the thread count, so neither does any result.
 struct NearestPass {
   std::vector<double> distance;  // (n_query) Euclidean distance to the nearest target point
   std::vector<int32_t> index;    // (n_query) index of that target point
