@@ -1,7 +1,8 @@
 """examples/run-dataset.sh on a temporary folder: rows and summary, failure rows, sharding,
 restartability, --retry-failed, argument pass-through, both runners and usage errors.
 
-The converter is a wrapper around the real `meshmosaic` that logs each call (so the test can count
+The converter is a wrapper around the real `meshmosaic` (run with --oracle, the self-test mode that
+needs no model) that logs each call (so the test can count
 conversions) and, for inputs named *evalfail*, writes an unreadable output to exercise eval_failed.
 """
 import csv
@@ -93,17 +94,17 @@ def main():
         common = ["--bin-dir", bin_dir, "--samples", "4000", "--jobs", "2"]
 
         # Shard 0/2 takes list positions 0, 2, 4.
-        run(common + ["--shard", "0/2", "--runner", "xargs", in_dir, out, "--", "--quiet"])
+        run(common + ["--shard", "0/2", "--runner", "xargs", in_dir, out, "--", "--oracle", "--quiet"])
         rows = read_results(out)
         check(sorted(rows) == [names[0], names[2], names[4]], "shard 0/2 rows: %s" % sorted(rows))
         with open(os.path.join(out, "summary.csv")) as f:
             summary = dict(zip(*[line.rstrip("\n").split(",") for line in f]))
         check(summary["pending"] == "2", "shard 0/2 leaves 2 pending: %s" % summary)
-        check(all(c.endswith("--quiet") for c in open(calls).read().splitlines()), "options after -- reach meshmosaic")
+        check(all(c.endswith("--oracle --quiet") for c in open(calls).read().splitlines()), "options after -- reach meshmosaic")
 
         # Shard 1/2 with the other runner when it exists.
         runner = "parallel" if shutil.which("parallel") else "xargs"
-        run(common + ["--shard", "1/2", "--runner", runner, in_dir, out, "--", "--quiet"])
+        run(common + ["--shard", "1/2", "--runner", runner, in_dir, out, "--", "--oracle", "--quiet"])
         rows = read_results(out)
         check(sorted(rows) == names, "all rows after both shards: %s" % sorted(rows))
         check(sorted(conversions(calls)) == sorted(os.path.join(in_dir, n) for n in names),
@@ -115,6 +116,8 @@ def main():
             for key in METRICS + ["seconds"]:
                 check(r[key] != "" and float(r[key]) >= 0, "%s %s numeric: %r" % (name, key, r[key]))
         check(rows["teapot.obj"]["ref_faces"] == "992", "teapot faces: %s" % rows["teapot.obj"])
+        # The oracle round trip quantises the mesh: the numbers come from the generated file.
+        check(float(rows["teapot.obj"]["hd"]) > 0 and float(rows["teapot.obj"]["f1"]) < 1, "teapot metrics %s" % rows["teapot.obj"])
         check(rows["teapot.obj"]["watertight"] == "0", "teapot is open")
         check(rows["boat.obj"]["watertight"] == "1", "boat is closed")
         check(rows["broken.obj"]["status"] == "convert_failed", "broken: %s" % rows["broken.obj"])
@@ -127,6 +130,9 @@ def main():
         with open(os.path.join(out, "summary.csv")) as f:
             summary = dict(zip(*[line.rstrip("\n").split(",") for line in f]))
         ok_rows = [r for r in rows.values() if r["status"] == "ok"]
+        if not ok_rows:
+            check(False, "no ok rows")
+            ok_rows = [dict((k, "0") for k in METRICS)]
         check(summary["meshes"] == "5" and summary["ok"] == "3" and summary["failed"] == "2" and summary["pending"] == "0",
               "summary counts: %s" % summary)
         for key in METRICS:
@@ -140,26 +146,26 @@ def main():
 
         # Restart: nothing left to do, no conversion runs.
         before = len(conversions(calls))
-        proc = run(common + [in_dir, out, "--", "--quiet"])
+        proc = run(common + [in_dir, out, "--", "--oracle", "--quiet"])
         check(len(conversions(calls)) == before, "a complete run converts nothing again")
         check("0 to run, 5 already done" in proc.stderr, "restart message: %s" % proc.stderr)
 
         # An interrupted mesh (no row) is run again, and only it.
         os.remove(os.path.join(out, "rows", "teapot.obj.csv"))
-        run(common + [in_dir, out, "--", "--quiet"])
+        run(common + [in_dir, out, "--", "--oracle", "--quiet"])
         new = conversions(calls)[before:]
         check(new == [os.path.join(in_dir, "teapot.obj")], "only the missing mesh reruns: %s" % new)
         check(read_results(out)["teapot.obj"]["status"] == "ok", "teapot row back")
 
         # --retry-failed reruns the two failures.
         before = len(conversions(calls))
-        run(common + ["--retry-failed", in_dir, out, "--", "--quiet"])
+        run(common + ["--retry-failed", in_dir, out, "--", "--oracle", "--quiet"])
         new = sorted(conversions(calls)[before:])
         check(new == sorted([os.path.join(in_dir, "broken.obj"), os.path.join(in_dir, "evalfail.obj")]),
               "retry-failed reruns failures only: %s" % new)
 
         # Other protocol settings in the same OUT_DIR are refused; --summary-only needs no protocol.
-        proc = run(["--bin-dir", bin_dir, "--samples", "999", in_dir, out, "--", "--quiet"], expect=1)
+        proc = run(["--bin-dir", bin_dir, "--samples", "999", in_dir, out, "--", "--oracle", "--quiet"], expect=1)
         check("started with other settings" in proc.stderr, "protocol mismatch message: %s" % proc.stderr)
         run(["--bin-dir", bin_dir, "--summary-only", in_dir, out])
 
