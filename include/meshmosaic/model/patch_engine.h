@@ -1,0 +1,57 @@
+// One MeshMosaic patch through the engine (meshmosaic.md §3): the cross-attention context built
+// from the local point cloud (+ the global cloud, + the boundary GRU token, as the config's
+// extensions say), the prompt (boundary tokens + BOS with the boundary prefix, else BOS), then
+// sampling to EOS or the budget. This is the call the pipeline makes once per patch.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <span>
+#include <vector>
+
+#include "meshmosaic/core/status.h"
+#include "meshmosaic/model/model.h"
+#include "meshmosaic/model/sampler.h"
+
+namespace mm {
+
+struct PatchInputs {
+  // (n_local, 3 + point_feats): xyz then normals, in the model's point frame.
+  const float* local_points = nullptr;
+  int64_t n_local = 0;
+  // (n_global, 3 + point_feats), or null. Used only when the config's global_condition is on.
+  const float* global_points = nullptr;
+  int64_t n_global = 0;
+  // Tokens of the neighbouring, already generated faces (no BOS/EOS), in the patch's frame.
+  // Used by the boundary GRU and the boundary prefix when they are on; ignored otherwise.
+  std::span<const int32_t> boundary_tokens;
+};
+
+struct PatchSampling {
+  SamplerOptions sampler;
+  bool grammar = false;           // mask tokens the detokenizer cannot use (off = DeepMesh)
+  int64_t max_new_tokens = 90000; // EOS not counted
+  // Called after every drawn token; return false to stop (interrupts). Optional.
+  std::function<bool(int32_t token, int64_t n_generated)> on_token;
+};
+
+struct PatchOutput {
+  std::vector<int32_t> tokens;  // generated tokens: no prompt, no BOS, no EOS
+  GenerateStop stop = GenerateStop::budget;
+  int64_t prompt_tokens = 0;
+  double encode_seconds = 0.0;  // condition: encoder(s), projections, GRU
+  double decode_seconds = 0.0;  // prefill + sampling loop
+};
+
+// The cross-attention context, (context_tokens, n_embd): local 257, then global 257, then the
+// GRU token, those that the config switches on.
+Result<Condition> build_patch_condition(const Model& model, const PatchInputs& inputs, int n_threads);
+
+// [boundary tokens…, BOS] when boundary_prefix is on (the boundary cut from the front so that the
+// prompt fits the window), else [BOS].
+std::vector<int32_t> build_patch_prompt(const ModelConfig& config, std::span<const int32_t> boundary_tokens);
+
+Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs, const PatchSampling& sampling,
+                                   int n_threads);
+
+}  // namespace mm
