@@ -3,6 +3,9 @@
 JOBS ?= $(shell nproc)
 DEMO_IN  ?= examples/spot.obj
 DEMO_OUT ?= out/spot.ply
+# Until a trained model ships, the demo runs a tiny random model: it exercises every stage, and its
+# output is noise, not an artist mesh.
+DEMO_MODEL ?= out/tiny-random.mmw
 TEST_PRESET := $(if $(CI),ci,release)
 
 .PHONY: deps build demo test test-asan clean
@@ -15,8 +18,9 @@ build: deps
 	cmake --build --preset release -j $(JOBS)
 
 demo: build
-	mkdir -p $(dir $(DEMO_OUT))
-	./build/release/meshmosaic $(DEMO_IN) $(DEMO_OUT)
+	mkdir -p $(dir $(DEMO_OUT)) $(dir $(DEMO_MODEL))
+	test -f $(DEMO_MODEL) || ./build/release/meshmosaic-weights random --preset tiny --seed 1 $(DEMO_MODEL)
+	./build/release/meshmosaic $(DEMO_IN) $(DEMO_OUT) --model $(DEMO_MODEL) --grammar --max-patch-tokens 4000 --report out/report.json
 
 test: deps
 	cmake --preset $(TEST_PRESET)

@@ -261,6 +261,8 @@ def infer_config(src, args):
     if d["window"] % total or d["slide"] % total or not 0 < d["slide"] <= d["window"]:
         raise ConvertError("--window %d / --slide %d must be multiples of %d with 0 < slide <= window"
                            % (d["window"], d["slide"], total), EXIT_USAGE)
+    # DeepMesh decodes with x and z swapped (sample.py); models trained on our own frame do not.
+    cfg["vocab"]["decode_swap_xz"] = True
     return cfg
 
 

@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
   app.add_option("--max-faces", o.max_faces, "stop after this many output faces (0 = no limit)")->capture_default_str();
   app.add_option("--seed", o.seed, "random seed")->capture_default_str();
   app.add_option("--temperature", o.temperature, "sampling temperature (0 = greedy)")->capture_default_str();
+  app.add_flag("--grammar", o.grammar, "mask tokens the detokenizer cannot use (off = DeepMesh's sampling)");
   app.add_option("--retries", o.retries, "resample a patch that decodes to no face this many times")
       ->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0 = all cores)")->capture_default_str();

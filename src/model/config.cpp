@@ -441,7 +441,8 @@ void config_to_json(const ModelConfig& c, json& out) {
                        {"global_frame", x.global_frame}};
   const VocabConfig& v = c.vocab;
   out["vocab"] = {{"n_patch", v.n_patch}, {"n_block", v.n_block}, {"n_offset", v.n_offset},
-                  {"bos", v.bos},         {"eos", v.eos},         {"quant_levels", v.quant_levels}};
+                  {"bos", v.bos},         {"eos", v.eos},         {"quant_levels", v.quant_levels},
+                  {"decode_swap_xz", v.decode_swap_xz}};
 }
 
 std::string config_to_json_text(const ModelConfig& config, int indent) {
@@ -519,6 +520,7 @@ Result<ModelConfig> config_from_json(const json& in) {
   MM_RETURN_IF_ERROR(v.get_int("bos", vc.bos));
   MM_RETURN_IF_ERROR(v.get_int("eos", vc.eos));
   MM_RETURN_IF_ERROR(v.get_int("quant_levels", vc.quant_levels));
+  MM_RETURN_IF_ERROR(v.get_bool("decode_swap_xz", vc.decode_swap_xz, false));
 
   MM_RETURN_IF_ERROR(validate_config(c));
   // Derived values written for readers are checked, not trusted.

@@ -10,6 +10,7 @@ const char* stop_reason_name(StopReason reason) {
   switch (reason) {
     case StopReason::eos: return "eos";
     case StopReason::budget: return "budget";
+    case StopReason::no_token: return "no_token";
     case StopReason::decode_failure: return "decode_failure";
     case StopReason::interrupted: return "interrupted";
   }

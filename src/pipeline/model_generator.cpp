@@ -1,10 +1,93 @@
 #include "meshmosaic/pipeline/model_generator.h"
 
+#include <omp.h>
+
+#include "meshmosaic/model/loader.h"
+#include "meshmosaic/model/patch_engine.h"
+
 namespace mm {
+namespace {
+
+constexpr int kPointColumns = 6;  // x y z nx ny nz, as the pipeline packs them
+
+StopReason to_stop_reason(GenerateStop stop) {
+  switch (stop) {
+    case GenerateStop::eos: return StopReason::eos;
+    case GenerateStop::budget: return StopReason::budget;
+    case GenerateStop::no_token: return StopReason::no_token;
+    case GenerateStop::cancelled: return StopReason::interrupted;
+  }
+  return StopReason::budget;
+}
+
+class ModelGenerator final : public PatchGenerator {
+ public:
+  ModelGenerator(std::string path, LoadedModel loaded, int threads)
+      : path_(std::move(path)), loaded_(std::move(loaded)), threads_(threads) {}
+
+  Result<PatchResult> generate(const PatchRequest& request) override {
+    PatchInputs inputs;
+    inputs.local_points = request.local_points.data();
+    inputs.n_local = static_cast<int64_t>(request.local_points.size() / kPointColumns);
+    if (wants_global_points()) {
+      inputs.global_points = request.global_points.data();
+      inputs.n_global = static_cast<int64_t>(request.global_points.size() / kPointColumns);
+    }
+    inputs.boundary_tokens = request.boundary_tokens;
+    PatchSampling sampling;
+    sampling.sampler.temperature = request.temperature;
+    sampling.sampler.seed = request.seed;
+    sampling.grammar = request.grammar;
+    sampling.max_new_tokens = request.max_tokens;
+    const std::atomic<bool>* interrupt = request.interrupt;
+    sampling.on_token = [interrupt](int32_t, int64_t) { return interrupt == nullptr || !interrupt->load(); };
+
+    auto output = generate_patch(loaded_.model, inputs, sampling, threads_);
+    if (!output.ok()) return Status(output.status().code(), path_ + ": " + output.status().message());
+    PatchResult result;
+    result.tokens = std::move(output->tokens);
+    result.stop = to_stop_reason(output->stop);
+    result.prompt_tokens = static_cast<int>(output->prompt_tokens);
+    result.seconds = output->encode_seconds + output->decode_seconds;
+    return result;
+  }
+
+  int points_per_cloud() const override { return model_config().encoder.n_points; }
+  bool wants_global_points() const override { return model_config().extensions.global_condition; }
+  bool global_points_in_patch_frame() const override { return model_config().extensions.global_frame == "patch"; }
+  bool decode_swaps_xz() const override { return model_config().vocab.decode_swap_xz; }
+  int max_boundary_faces() const override { return model_config().extensions.max_boundary_faces; }
+
+  std::string description() const override {
+    const ExtensionsConfig& x = model_config().extensions;
+    std::string extensions;
+    if (x.global_condition) extensions += " global";
+    if (x.boundary_gru) extensions += " gru";
+    if (x.boundary_prefix) extensions += " prefix";
+    return "model " + path_ + " (" + std::to_string(parameter_count(model_config())) + " parameters, extensions:" +
+           (extensions.empty() ? std::string(" none") : extensions) + ")";
+  }
+
+ private:
+  const ModelConfig& model_config() const { return loaded_.model.config(); }
+
+  std::string path_;
+  LoadedModel loaded_;
+  int threads_;
+};
+
+}  // namespace
 
 GeneratorFactory model_generator_factory() {
-  return [](const std::string& model_path, int) -> Result<std::unique_ptr<PatchGenerator>> {
-    return model_error(model_path + ": the inference engine is not part of this build yet");
+  return [](const std::string& model_path, int threads) -> Result<std::unique_ptr<PatchGenerator>> {
+    MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(model_path));
+    const EncoderConfig& encoder = loaded.model.config().encoder;
+    if (3 + encoder.point_feats != kPointColumns) {
+      return model_error(model_path + ": encoder.point_feats is " + std::to_string(encoder.point_feats) +
+                         "; the pipeline provides 3 (normals)");
+    }
+    const int n_threads = threads > 0 ? threads : omp_get_max_threads();
+    return std::unique_ptr<PatchGenerator>(new ModelGenerator(model_path, std::move(loaded), n_threads));
   };
 }
 

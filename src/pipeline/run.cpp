@@ -48,6 +48,12 @@ Status validate(const RunOptions& o) {
   if (o.retries < 0) return usage_error("--retries must be >= 0");
   if (o.threads < 0) return usage_error("--threads must be >= 0");
   if (o.oracle && !o.model_path.empty()) return usage_error("--oracle and --model exclude each other");
+  if (!o.oracle && o.model_path.empty()) {
+    return usage_error(
+        "no model given: pass --model FILE.mmw (convert DeepMesh weights with weights-format/convert_deepmesh.py, or "
+        "make a random test model with `meshmosaic-weights random --preset tiny tiny.mmw`), or --oracle for the "
+        "self-test");
+  }
   MM_RETURN_IF_ERROR(check_output_path(o.output_path));
   if (!o.report_path.empty()) {
     std::error_code ec;
@@ -214,21 +220,16 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
 
   // ---- load ----
   auto stage = Clock::now();
+  MM_ASSIGN_OR_RETURN(Mesh mesh, read_mesh(o.input_path));
   std::unique_ptr<PatchGenerator> generator;
   if (o.oracle) {
     generator = make_oracle_generator();
-  } else if (o.model_path.empty()) {
-    return model_error(
-        "no model given: pass --model FILE.mmw (convert DeepMesh weights with weights-format/convert_deepmesh.py, or "
-        "make a random test model with `meshmosaic-weights random --preset tiny tiny.mmw`), or --oracle for the "
-        "self-test");
   } else if (!make_generator) {
     return internal_error(o.model_path + ": this build has no model engine");
   } else {
     MM_ASSIGN_OR_RETURN(generator, make_generator(o.model_path, o.threads));
   }
   report.generator = generator->description();
-  MM_ASSIGN_OR_RETURN(Mesh mesh, read_mesh(o.input_path));
   report.input_vertices = mesh.n_vertices();
   report.input_faces = mesh.n_faces();
   std::vector<int32_t> outside_labels;
@@ -316,6 +317,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     PatchRequest request;
     request.patch_local = &patch_local;
     request.temperature = o.temperature;
+    request.grammar = o.grammar;
     request.max_tokens = o.max_patch_tokens;
     request.interrupt = o.interrupt;
     Vec3 displacement = Vec3::Zero();
@@ -419,7 +421,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   Mesh out = assembler.mesh();
   std::vector<int32_t> face_patch = assembler.face_patch();
   final_cleanup(out, face_patch);
-  if (out.faces.empty()) return internal_error(o.input_path + ": no patch produced any face; nothing to write");
+  if (out.faces.empty()) return model_error(o.input_path + ": no patch produced any face; nothing to write");
   fix_orientation(out);
   invert_transform(out, to_shape);
   if (o.color_patches) {

@@ -6,6 +6,8 @@
 #include <filesystem>
 
 #include "../mesh/test_util.h"
+#include <nlohmann/json.hpp>
+
 #include "meshmosaic/mesh/io.h"
 
 namespace mm {
@@ -31,18 +33,59 @@ RunResult run(const std::string& args, const TempDir& dir) {
 
 size_t count_lines(const std::string& s) { return std::count(s.begin(), s.end(), '\n'); }
 
-TEST(MeshmosaicCli, PassThroughKeepsTheMeshThroughPlyAndBack) {
+// A tiny random model, made the way a user would.
+std::string make_tiny_model(const TempDir& dir, int seed = 1) {
+  const std::string path = dir.file("tiny" + std::to_string(seed) + ".mmw");
+  if (run("meshmosaic-weights random --preset tiny --seed " + std::to_string(seed) + " " + path, dir).exit_code != 0)
+    return "";
+  return path;
+}
+
+TEST(MeshmosaicCli, OracleGivesBackTheInputThroughPly) {
   TempDir dir;
   const std::string ply = dir.file("spot.ply"), obj = dir.file("spot.obj");
-  ASSERT_EQ(run("meshmosaic " + testing_util::data_path("spot.obj") + " " + ply, dir).exit_code, 0);
-  const RunResult back = run("meshmosaic --quiet " + ply + " " + obj, dir);
+  ASSERT_EQ(run("meshmosaic --oracle " + testing_util::data_path("spot.obj") + " " + ply, dir).exit_code, 0);
+  const RunResult back = run("meshmosaic --oracle --quiet --segment none " + ply + " " + obj, dir);
   ASSERT_EQ(back.exit_code, 0);
   EXPECT_EQ(back.err, "");
   auto original = read_mesh(testing_util::data_path("spot.obj"));
   auto result = read_mesh(obj);
   ASSERT_TRUE(original.ok() && result.ok());
-  EXPECT_EQ(result->faces, original->faces);
-  EXPECT_EQ(result->vertices, original->vertices);
+  // Requantized per patch: faces collapsed by quantization may go, nothing is added.
+  EXPECT_LE(result->n_faces(), original->n_faces());
+  EXPECT_GE(result->n_faces(), original->n_faces() * 99 / 100);
+}
+
+TEST(MeshmosaicCli, TinyRandomModelEndToEnd) {
+  TempDir dir;
+  const std::string model = make_tiny_model(dir);
+  ASSERT_FALSE(model.empty());
+  const std::string spot = testing_util::data_path("spot.obj");
+  const std::string common = " --model " + model + " --max-patch-tokens 240 --patch-faces 1500 --grammar";
+  const RunResult r = run("meshmosaic " + spot + " " + dir.file("a.obj") + common + " --seed 7 --report " + dir.file("a.json"), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto mesh = read_mesh(dir.file("a.obj"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_GT(mesh->n_faces(), 0u);
+  const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("a.json")));
+  EXPECT_EQ(report["output"]["faces"].get<size_t>(), mesh->n_faces());
+  ASSERT_GE(report["patches"].size(), 2u);
+  EXPECT_EQ(report["patches"].size(), report["patches_total"].get<size_t>());
+  for (const auto& p : report["patches"]) {
+    EXPECT_LE(p["generated_tokens"].get<int>(), 240);
+    const std::string stop = p["stop_reason"];
+    EXPECT_TRUE(stop == "eos" || stop == "budget" || stop == "no_token" || stop == "decode_failure") << stop;
+    EXPECT_GE(p["prompt_tokens"].get<int>(), 1);
+  }
+  EXPECT_NE(report["generator"].get<std::string>().find("model "), std::string::npos);
+
+  // Same seed, same bytes, at any thread count; another seed, another mesh.
+  ASSERT_EQ(run("meshmosaic " + spot + " " + dir.file("b.obj") + common + " --seed 7 --threads 1 -q", dir).exit_code, 0);
+  ASSERT_EQ(run("meshmosaic " + spot + " " + dir.file("c.obj") + common + " --seed 7 --threads 2 -q", dir).exit_code, 0);
+  EXPECT_EQ(testing_util::read_bytes(dir.file("a.obj")), testing_util::read_bytes(dir.file("b.obj")));
+  EXPECT_EQ(testing_util::read_bytes(dir.file("b.obj")), testing_util::read_bytes(dir.file("c.obj")));
+  ASSERT_EQ(run("meshmosaic " + spot + " " + dir.file("d.obj") + common + " --seed 8 -q", dir).exit_code, 0);
+  EXPECT_NE(testing_util::read_bytes(dir.file("a.obj")), testing_util::read_bytes(dir.file("d.obj")));
 }
 
 TEST(MeshmosaicCli, HelpAndVersion) {
@@ -69,17 +112,25 @@ TEST(MeshmosaicCli, BadInputAndUsageGetOneLineErrorsAndNoOutput) {
   testing_util::write_bytes(dir.file("nan.obj"), "v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
   const std::string spot = testing_util::data_path("spot.obj");
   const std::string out = dir.file("out.obj");
+  testing_util::write_bytes(dir.file("junk.mmw"), std::string(1000, 'x'));
+  const std::string o = " --oracle";
   const std::vector<CliCase> cases = {
       {"no_arguments", "", 1, "required"},
       {"unknown_option", spot + " " + out + " --frobnicate", 1, "frobnicate"},
-      {"bad_threads", spot + " " + out + " --threads many", 1, "threads"},
-      {"missing_input", dir.file("missing.obj") + " " + out, 2, "no such file"},
-      {"unknown_input_extension", dir.file("in.xyz") + " " + out, 2, "unknown mesh extension"},
-      {"unknown_output_extension", spot + " " + dir.file("out.xyz"), 2, "unknown mesh extension"},
-      {"output_dir_missing", spot + " " + dir.file("nodir/out.obj"), 2, "output directory does not exist"},
-      {"empty_input", dir.file("empty.obj") + " " + out, 2, "empty file"},
-      {"garbage_input", dir.file("junk.stl") + " " + out, 2, "junk.stl"},
-      {"nan_input", dir.file("nan.obj") + " " + out, 2, "NaN"},
+      {"bad_threads", spot + " " + out + " --threads many" + o, 1, "threads"},
+      {"no_model", spot + " " + out, 1, "no model given"},
+      {"model_and_oracle", spot + " " + out + " --model x.mmw" + o, 1, "exclude"},
+      {"missing_model", spot + " " + out + " --model " + dir.file("missing.mmw"), 3, "missing.mmw"},
+      {"junk_model", spot + " " + out + " --model " + dir.file("junk.mmw"), 3, "junk.mmw"},
+      {"missing_input", dir.file("missing.obj") + " " + out + o, 2, "no such file"},
+      {"unknown_input_extension", dir.file("in.xyz") + " " + out + o, 2, "unknown mesh extension"},
+      {"unknown_output_extension", spot + " " + dir.file("out.xyz") + o, 2, "unknown mesh extension"},
+      {"output_dir_missing", spot + " " + dir.file("nodir/out.obj") + o, 2, "output directory does not exist"},
+      {"empty_input", dir.file("empty.obj") + " " + out + o, 2, "empty file"},
+      {"garbage_input", dir.file("junk.stl") + " " + out + o, 2, "junk.stl"},
+      {"nan_input", dir.file("nan.obj") + " " + out + o, 2, "NaN"},
+      {"bad_segment", spot + " " + out + o + " --segment sideways", 1, "segment"},
+      {"bad_temperature", spot + " " + out + o + " --temperature -1", 1, "temperature"},
   };
   for (const CliCase& c : cases) {
     const RunResult r = run("meshmosaic " + c.args, dir);

@@ -188,7 +188,7 @@ TEST(Pipeline, BadOptionsFailBeforeAnyWork) {
       {"temperature", [](RunOptions& o) { o.temperature = -0.5f; }, ErrorCode::usage},
       {"segment", [](RunOptions& o) { o.segment = "kmeans"; }, ErrorCode::usage},
       {"oracle_and_model", [](RunOptions& o) { o.model_path = "m.mmw"; }, ErrorCode::usage},
-      {"no_model", [](RunOptions& o) { o.oracle = false; }, ErrorCode::model},
+      {"no_model", [](RunOptions& o) { o.oracle = false; }, ErrorCode::usage},
       {"labels_count", [&](RunOptions& o) { o.segment = "labels:" + dir.file("labels.txt"); }, ErrorCode::bad_input},
       {"report_dir", [&](RunOptions& o) { o.report_path = dir.file("no/report.json"); }, ErrorCode::bad_input},
       {"output_dir", [&](RunOptions& o) { o.output_path = dir.file("no/out.obj"); }, ErrorCode::bad_input},

@@ -70,6 +70,9 @@ struct VocabConfig {
   int bos = 4736;
   int eos = 4737;
   int quant_levels = 512;
+  // Swap x and z of decoded coordinates, as DeepMesh's sample.py does (spec A.10): true for
+  // converted DeepMesh checkpoints, false for models trained on our tokenizer's own frame.
+  bool decode_swap_xz = false;
 };
 
 struct ModelConfig {

@@ -15,7 +15,8 @@
 
 namespace mm {
 
-enum class StopReason { eos, budget, decode_failure, interrupted };
+// no_token: the grammar mask left no token to draw.
+enum class StopReason { eos, budget, no_token, decode_failure, interrupted };
 const char* stop_reason_name(StopReason reason);
 
 struct PatchRequest {
@@ -25,6 +26,7 @@ struct PatchRequest {
   const Mesh* patch_local = nullptr;  // the patch's input faces in the local frame (oracle only)
   uint64_t seed = 0;
   float temperature = 0.5f;
+  bool grammar = false;               // mask tokens the detokenizer cannot use
   int max_tokens = 0;                 // generated-token budget (EOS excluded)
   const std::atomic<bool>* interrupt = nullptr;  // checked between tokens
 };

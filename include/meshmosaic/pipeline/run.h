@@ -30,6 +30,7 @@ struct RunOptions {
   int64_t max_faces = 0;          // 0: no limit
   uint64_t seed = 0;
   float temperature = 0.5f;
+  bool grammar = false;           // sampler grammar mask
   int retries = 2;
   int threads = 0;                // 0: OpenMP default (all cores)
   std::string report_path;        // JSON report, written atomically
