@@ -6,7 +6,8 @@ DEMO_OUT ?= out/spot.ply
 # Until a trained model ships, the demo runs a tiny random model: it exercises every stage, and its
 # output is noise, not an artist mesh.
 DEMO_MODEL ?= out/tiny-random.mmw
-TEST_PRESET := $(if $(CI),ci,release)
+# Tests build with warnings as errors.
+TEST_PRESET := ci
 
 .PHONY: deps build demo test test-asan clean
 
