@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../mesh/test_util.h"
+#include "meshmosaic/eval/evaluate.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/mesh/preprocess.h"
 #include "meshmosaic/pipeline/run.h"
@@ -86,6 +87,38 @@ TEST(Oracle, GivesBackTheInputWithClosedSeams) {
         EXPECT_EQ(report->patches_total, 1u);
       }
     }
+  }
+}
+
+// The paper's metrics of the oracle output against its input, in the input's frame (placement
+// errors count), next to the sampling noise floor: the input against itself with independent
+// samples. Requantization moves points by about a cell (1/512 of the shape), well below the
+// sample spacing, so the output must score about as well as a copy of the input. A misplaced or
+// missing patch would not.
+TEST(Oracle, MetricsAgainstTheInputAreThoseOfACopy) {
+  testing_util::TempDir dir;
+  for (const MeshCase& mc : kMeshes) {
+    RunOptions o;
+    o.input_path = testing_util::data_path(mc.name);
+    o.output_path = dir.file("out.obj");
+    o.oracle = true;
+    o.patch_faces = 400;
+    o.quiet = true;
+    ASSERT_TRUE(run_meshmosaic(o).ok()) << mc.name;
+    EvalOptions eval;
+    eval.samples = 20000;
+    eval.frame = NormalizationFrame::reference;
+    eval.independent_samples = true;
+    auto floor = evaluate_files(o.input_path, o.input_path, eval);
+    auto got = evaluate_files(o.input_path, o.output_path, eval);
+    ASSERT_TRUE(floor.ok() && got.ok()) << mc.name;
+    const PointSetMetrics& f = floor->points;
+    const PointSetMetrics& g = got->points;
+    EXPECT_LT(g.cd_l1, 1.1 * f.cd_l1) << mc.name << ": floor " << f.cd_l1;
+    EXPECT_GT(g.f1, 0.9 * f.f1) << mc.name << ": floor " << f.f1;
+    EXPECT_GT(g.nc, f.nc - 0.01) << mc.name << ": floor " << f.nc;
+    EXPECT_LT(g.hd, 1.5 * f.hd) << mc.name << ": floor " << f.hd;
+    EXPECT_EQ(got->gen.watertight, got->ref.watertight) << mc.name;
   }
 }
 
