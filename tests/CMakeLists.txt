@@ -31,8 +31,12 @@ foreach(test_dir ${MM_TEST_DIRS})
   endif()
 endforeach()
 
-# Benchmarks: tests/bench/<name>[_bench].cpp -> bench_<name>, built but never run by ctest.
-file(GLOB MM_BENCHES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
+# Benchmarks: tests/bench/<name>[_bench].cpp -> bench_<name>, built but never run by ctest
+# (and not at all in sanitizer builds).
+set(MM_BENCHES "")
+if(NOT MESHMOSAIC_SANITIZE)
+  file(GLOB MM_BENCHES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
+endif()
 foreach(bench ${MM_BENCHES})
   get_filename_component(bench_name ${bench} NAME_WE)
   string(REGEX REPLACE "_bench$" "" bench_name ${bench_name})
