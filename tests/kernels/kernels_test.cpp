@@ -207,7 +207,7 @@ TEST_P(KernelTest, ResultsDoNotDependOnThreadCount) {
     for (int n_q : {1, 70}) {
       AttentionArgs a;
       a.n_q = n_q;
-      a.n_kv = 100;
+      a.n_kv = m;  // v is x: (m, k) rows
       a.n_head = 5;
       a.head_dim = 60;
       a.scale = 0.1f;
