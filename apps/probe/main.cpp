@@ -18,7 +18,12 @@ int main(int argc, char** argv) {
   app.add_option("--points", o.points_path, "point file: one 'x y z nx ny nz' per line, used as given")->required();
   app.add_option("--tokens", o.tokens_path, "token file: whitespace-separated ids, usually starting with BOS")->required();
   app.add_option("--logits", o.logits_path, "output: (n_tokens, vocab) float32, row i = logits after token i")->required();
-  app.add_option("--cond", o.cond_path, "output: the condition (n_latents + 1, n_embd) float32");
+  app.add_option("--global-points", o.global_points_path,
+                 "global point file (same format as --points); required when the model has a global condition");
+  app.add_option("--boundary-tokens", o.boundary_tokens_path,
+                 "boundary token file (ids, no BOS/EOS) for the boundary GRU and prefix; with the prefix the prompt is "
+                 "these tokens then the first id of --tokens, and logits rows are written for --tokens only");
+  app.add_option("--cond", o.cond_path, "output: the cross-attention context (context_tokens, n_embd) float32");
   app.add_option("--latents", o.latents_path, "output: the encoder output (n_latents + 1, width) float32");
   app.add_option("--threads", o.n_threads, "threads (default 1)")->check(CLI::Range(1, 1024));
   try {

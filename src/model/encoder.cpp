@@ -1,5 +1,6 @@
 #include "meshmosaic/model/encoder.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -151,6 +152,65 @@ Condition project_condition(const Model& model, const float* latents, int n_thre
 Result<Condition> encode_condition(const Model& model, const float* points, int64_t n_points, int n_threads) {
   MM_ASSIGN_OR_RETURN(std::vector<float> latents, encode_points(model, points, n_points, n_threads));
   return project_condition(model, latents.data(), n_threads);
+}
+
+Result<Condition> encode_global_condition(const Model& model, const float* points, int64_t n_points, int n_threads) {
+  const ModelConfig& c = model.config();
+  const ExtensionWeights& w = model.weights().extensions;
+  if (!c.extensions.global_condition || w.global_w == nullptr) {
+    return model_error("the model has no global condition (extensions.global_condition is off)");
+  }
+  MM_ASSIGN_OR_RETURN(Condition local, encode_condition(model, points, n_points, n_threads));
+  const int C = c.decoder.n_embd;
+  Condition out;
+  out.n_tokens = local.n_tokens;
+  out.n_embd = C;
+  out.data.resize(local.data.size());  // (n_latents + 1, C)
+  k::linear(local.data.data(), C, w.global_w, C, w.global_b, out.data.data(), C, local.n_tokens, C, C,
+            std::max(1, n_threads));
+  return out;
+}
+
+Result<std::vector<float>> boundary_gru_token(const Model& model, std::span<const int32_t> tokens, int n_threads) {
+  const ModelConfig& c = model.config();
+  const ExtensionWeights& w = model.weights().extensions;
+  if (!c.extensions.boundary_gru || w.gru_w_ih == nullptr) {
+    return model_error("the model has no boundary GRU (extensions.boundary_gru is off)");
+  }
+  const int nt = std::max(1, n_threads);
+  const int C = c.decoder.n_embd, H = c.extensions.gru_hidden, V = c.decoder.vocab_size;
+  const int32_t eos = c.vocab.eos;
+  // No boundary: a placeholder sequence of one EOS (decision, meshmosaic.md §3.3).
+  const std::span<const int32_t> ids = tokens.empty() ? std::span<const int32_t>(&eos, 1) : tokens;
+  if (ids.size() > size_t(1) << 24) return input_error("the boundary has too many tokens");
+  const int T = static_cast<int>(ids.size());
+  std::vector<float> x(size_t(T) * C);  // (T, C) embeddings
+  const float* wte = model.weights().decoder.wte;
+  for (int t = 0; t < T; ++t) {
+    if (ids[t] < 0 || ids[t] >= V) {
+      return input_error("boundary token " + std::to_string(t) + " (" + std::to_string(ids[t]) +
+                         ") is outside the vocabulary [0, " + std::to_string(V) + ")");
+    }
+    std::copy(wte + int64_t(ids[t]) * C, wte + int64_t(ids[t] + 1) * C, x.begin() + int64_t(t) * C);
+  }
+  // The input half of every gate for all steps at once; only the recurrent half is sequential.
+  std::vector<float> gi(size_t(T) * 3 * H);  // (T, 3H) rows r | z | n
+  k::linear(x.data(), C, w.gru_w_ih, C, w.gru_b_ih, gi.data(), 3 * H, T, 3 * H, C, nt);
+  std::vector<float> h(size_t(H), 0.0f);   // (H)
+  std::vector<float> gh(size_t(3) * H);    // (3H) W_hh h + b_hh, rows r | z | n
+  for (int t = 0; t < T; ++t) {
+    k::matvec(w.gru_w_hh, H, h.data(), w.gru_b_hh, gh.data(), 3 * H, H, nt);
+    const float* g = gi.data() + int64_t(t) * 3 * H;
+    for (int i = 0; i < H; ++i) {
+      const float r = 1.0f / (1.0f + std::exp(-(g[i] + gh[i])));
+      const float z = 1.0f / (1.0f + std::exp(-(g[H + i] + gh[H + i])));
+      const float n = std::tanh(g[2 * H + i] + r * gh[2 * H + i]);
+      h[i] = (1.0f - z) * n + z * h[i];
+    }
+  }
+  std::vector<float> out(static_cast<size_t>(C));  // (C)
+  k::matvec(w.gru_proj_w, H, h.data(), w.gru_proj_b, out.data(), C, H, nt);
+  return out;
 }
 
 }  // namespace mm

@@ -7,11 +7,11 @@ namespace mm {
 Result<Model> Model::create(const ModelConfig& config, ModelWeights weights) {
   MM_RETURN_IF_ERROR(validate_config(config));
   const DecoderConfig& d = config.decoder;
-  if (config.extensions.global_condition || config.extensions.boundary_gru) {
-    return model_error("the MeshMosaic extensions (global_condition, boundary_gru) are not supported by this engine yet");
-  }
+  const ExtensionsConfig& x = config.extensions;
   if (static_cast<int>(weights.decoder.levels.size()) != config.n_levels() ||
-      static_cast<int>(weights.encoder.blocks.size()) != config.encoder.n_layers || weights.decoder.wte == nullptr) {
+      static_cast<int>(weights.encoder.blocks.size()) != config.encoder.n_layers || weights.decoder.wte == nullptr ||
+      (x.global_condition && weights.extensions.global_w == nullptr) ||
+      (x.boundary_gru && weights.extensions.gru_w_ih == nullptr)) {
     return model_error("weights were not bound for this config");
   }
   Model m;

@@ -160,11 +160,23 @@ Result<ModelWeights> bind_weights(const ModelConfig& config, const TensorSource&
   en.linear_b = b.get("linear.bias", {C});
   en.norm_w = b.get("norm.weight", {C});
   en.norm_b = b.get("norm.bias", {C});
+  const ExtensionsConfig& xc = config.extensions;
+  ExtensionWeights& x = w.extensions;
+  if (xc.global_condition) {
+    x.global_w = b.get("global_condition.proj.weight", {C, C});
+    x.global_b = b.get("global_condition.proj.bias", {C});
+  }
+  if (xc.boundary_gru) {
+    const int64_t H = xc.gru_hidden;
+    x.gru_w_ih = b.get("boundary_gru.gru.weight_ih_l0", {3 * H, C});
+    x.gru_w_hh = b.get("boundary_gru.gru.weight_hh_l0", {3 * H, H});
+    x.gru_b_ih = b.get("boundary_gru.gru.bias_ih_l0", {3 * H});
+    x.gru_b_hh = b.get("boundary_gru.gru.bias_hh_l0", {3 * H});
+    x.gru_proj_w = b.get("boundary_gru.proj.weight", {C, H});
+    x.gru_proj_b = b.get("boundary_gru.proj.bias", {C});
+  }
   MM_RETURN_IF_ERROR(b.status());
 
-  if (config.extensions.global_condition || config.extensions.boundary_gru) {
-    return model_error("the MeshMosaic extensions (global_condition, boundary_gru) are not supported by this engine yet");
-  }
   if (source.size() != b.n_bound()) {
     return model_error("holds " + std::to_string(source.size()) + " tensors, the config uses " +
                        std::to_string(b.n_bound()));

@@ -10,6 +10,7 @@
 
 #include "meshmosaic/model/encoder.h"
 #include "meshmosaic/model/loader.h"
+#include "meshmosaic/model/patch_engine.h"
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/tokenizer/token_io.h"
 
@@ -117,8 +118,28 @@ Status run_probe(const ProbeOptions& o) {
   MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(o.model_path));
   const Model& model = loaded.model;
   const ModelConfig& config = model.config();
+  const ExtensionsConfig& x = config.extensions;
   const int n_columns = 3 + config.encoder.point_feats;
+  if (!o.global_points_path.empty() && !x.global_condition) {
+    return input_error("--global-points: the model has no global condition (extensions.global_condition is off)");
+  }
+  if (o.global_points_path.empty() && x.global_condition) {
+    return input_error("the model has a global condition (extensions.global_condition): --global-points is needed");
+  }
+  if (!o.boundary_tokens_path.empty() && !x.boundary_gru && !x.boundary_prefix) {
+    return input_error("--boundary-tokens: the model reads no boundary (extensions.boundary_gru and boundary_prefix are off)");
+  }
   MM_ASSIGN_OR_RETURN(std::vector<float> points, read_points_text(o.points_path, n_columns));
+  std::vector<float> global_points;
+  if (!o.global_points_path.empty()) {
+    MM_ASSIGN_OR_RETURN(global_points, read_points_text(o.global_points_path, n_columns));
+  }
+  std::vector<Token> boundary;
+  if (!o.boundary_tokens_path.empty()) {
+    MM_ASSIGN_OR_RETURN(boundary, read_tokens(o.boundary_tokens_path));
+    const Status s = check_boundary_tokens(config, boundary);
+    if (!s.ok()) return Status(s.code(), o.boundary_tokens_path + ": " + s.message());
+  }
   MM_ASSIGN_OR_RETURN(std::vector<Token> tokens, read_tokens(o.tokens_path));
   if (tokens.empty()) return input_error(o.tokens_path + ": no tokens");
   for (size_t i = 0; i < tokens.size(); ++i) {
@@ -127,19 +148,33 @@ Status run_probe(const ProbeOptions& o) {
                          ") is outside the vocabulary [0, " + std::to_string(config.decoder.vocab_size) + ")");
     }
   }
+  // The prompt as generate_patch builds it, with TOK.txt's first id in place of BOS.
+  std::vector<Token> prompt = build_patch_prompt(config, boundary);
+  prompt.back() = tokens[0];
+
   F32Output logits_out, cond_out, latents_out;
   MM_RETURN_IF_ERROR(logits_out.open(o.logits_path));
   if (!o.cond_path.empty()) MM_RETURN_IF_ERROR(cond_out.open(o.cond_path));
   if (!o.latents_path.empty()) MM_RETURN_IF_ERROR(latents_out.open(o.latents_path));
 
   const int64_t n_points = int64_t(points.size()) / n_columns;
-  MM_ASSIGN_OR_RETURN(std::vector<float> latents, encode_points(model, points.data(), n_points, o.n_threads));
-  const Condition cond = project_condition(model, latents.data(), o.n_threads);
-  if (latents_out.is_open()) MM_RETURN_IF_ERROR(latents_out.write(latents.data(), latents.size()));
+  if (latents_out.is_open()) {
+    MM_ASSIGN_OR_RETURN(std::vector<float> latents, encode_points(model, points.data(), n_points, o.n_threads));
+    MM_RETURN_IF_ERROR(latents_out.write(latents.data(), latents.size()));
+  }
+  PatchInputs inputs;
+  inputs.local_points = points.data();
+  inputs.n_local = n_points;
+  if (!global_points.empty()) {
+    inputs.global_points = global_points.data();
+    inputs.n_global = int64_t(global_points.size()) / n_columns;
+  }
+  inputs.boundary_tokens = boundary;
+  MM_ASSIGN_OR_RETURN(const Condition cond, build_patch_condition(model, inputs, o.n_threads));
   if (cond_out.is_open()) MM_RETURN_IF_ERROR(cond_out.write(cond.data.data(), cond.data.size()));
 
   MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads));
-  MM_ASSIGN_OR_RETURN(std::span<const float> logits, session.begin(std::span<const Token>(tokens.data(), 1)));
+  MM_ASSIGN_OR_RETURN(std::span<const float> logits, session.begin(prompt));
   MM_RETURN_IF_ERROR(logits_out.write(logits.data(), logits.size()));
   for (size_t i = 1; i < tokens.size(); ++i) {
     MM_ASSIGN_OR_RETURN(logits, session.step(tokens[i]));

@@ -119,9 +119,22 @@ struct EncoderWeights {
   const float* norm_b = nullptr;            // (C)
 };
 
+// MeshMosaic additions (meshmosaic.md §3); null when the config's flag is off.
+struct ExtensionWeights {
+  const float* global_w = nullptr;     // (C, C) global_condition.proj
+  const float* global_b = nullptr;     // (C)
+  const float* gru_w_ih = nullptr;     // (3H, C) rows W_ir | W_iz | W_in (PyTorch gate order)
+  const float* gru_w_hh = nullptr;     // (3H, H) rows W_hr | W_hz | W_hn
+  const float* gru_b_ih = nullptr;     // (3H)
+  const float* gru_b_hh = nullptr;     // (3H)
+  const float* gru_proj_w = nullptr;   // (C, H) boundary_gru.proj
+  const float* gru_proj_b = nullptr;   // (C)
+};
+
 struct ModelWeights {
   DecoderWeights decoder;
   EncoderWeights encoder;
+  ExtensionWeights extensions;
 };
 
 // Binds every tensor of `config`. Errors name the tensor: missing, wrong shape, not f32, or a

@@ -24,6 +24,7 @@ struct PatchInputs {
   int64_t n_global = 0;
   // Tokens of the neighbouring, already generated faces (no BOS/EOS), in the patch's frame.
   // Used by the boundary GRU and the boundary prefix when they are on; ignored otherwise.
+  // At most max_boundary_tokens(config) tokens (check_boundary_tokens).
   std::span<const int32_t> boundary_tokens;
 };
 
@@ -38,17 +39,32 @@ struct PatchSampling {
 struct PatchOutput {
   std::vector<int32_t> tokens;  // generated tokens: no prompt, no BOS, no EOS
   GenerateStop stop = GenerateStop::budget;
-  int64_t prompt_tokens = 0;
+  int64_t prompt_tokens = 0;       // boundary prefix (if on) + BOS
+  int64_t boundary_tokens_cut = 0; // boundary tokens left out of the prefix to fit the window
   double encode_seconds = 0.0;  // condition: encoder(s), projections, GRU
   double decode_seconds = 0.0;  // prefill + sampling loop
 };
 
+// Most tokens a boundary of max_boundary_faces faces can serialise to: 9 per face (a face that
+// is a fan of its own writes P* B O for the centre and up to P B O for each neighbour).
+int64_t max_boundary_tokens(const ModelConfig& config);
+
+// Checks boundary tokens against the config, for the extensions that read them (none when the
+// GRU and the prefix are off): every id must be a mesh token (0 … BOS − 1: no BOS, no EOS), at
+// most max_boundary_tokens() of them, and with the prefix on, a prompt must be possible
+// (build_patch_prompt finds a fan start to cut at). Errors are bad_input and name the limit.
+Status check_boundary_tokens(const ModelConfig& config, std::span<const int32_t> boundary_tokens);
+
 // The cross-attention context, (context_tokens, n_embd): local 257, then global 257, then the
-// GRU token, those that the config switches on.
+// GRU token, those that the config switches on. Flags off: exactly encode_condition(local).
+// Errors: no local cloud; global_condition on and no global cloud; bad boundary tokens.
 Result<Condition> build_patch_condition(const Model& model, const PatchInputs& inputs, int n_threads);
 
-// [boundary tokens…, BOS] when boundary_prefix is on (the boundary cut from the front so that the
-// prompt fits the window), else [BOS].
+// [boundary tokens…, BOS] when boundary_prefix is on, else [BOS]. The prompt must fit one window
+// (window tokens): a longer boundary is cut from the front at the first fan start (P*) that
+// leaves at most window − 1 tokens, so the kept prefix is a well-formed stream of whole fans
+// (decision). If no fan start allows that (check_boundary_tokens reports it as an error), the last
+// window − 1 tokens are kept. The GRU always reads the whole, uncut boundary.
 std::vector<int32_t> build_patch_prompt(const ModelConfig& config, std::span<const int32_t> boundary_tokens);
 
 Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs, const PatchSampling& sampling,
