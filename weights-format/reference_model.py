@@ -11,6 +11,16 @@ layouts (head-interleaved q/k/v of lit-gpt and Michelangelo), and computes, with
     RoPE position offsets offset, offset / 3, offset / 9 ... at the levels
   * window_start(p, window, slide)       -> the window start s(p) of the sliding schedule (§5.4)
 
+and the MeshMosaic extensions (shared/spec/meshmosaic.md §3), as the config switches them on:
+
+  * global_condition(sd, cfg, points)    -> (n_latents + 1, n_embd): encoder + projections, then
+    the Linear C->C global_condition.proj
+  * boundary_gru_token(sd, cfg, tokens)  -> (1, n_embd): wte embeddings through torch.nn.GRU
+    loaded with the file's weights (PyTorch's own equations), final hidden state through
+    boundary_gru.proj; no boundary = one EOS
+  * patch_condition(sd, cfg, local, global, boundary) -> the context (local, global, GRU)
+  * patch_prompt(cfg, boundary)          -> boundary prefix (cut to fit the window) + BOS
+
 so that the logits after token p of an incremental decoder equal
 forward(sd, cfg, tokens[s(p):p + 1], cond, s(p))[-1].
 
@@ -65,6 +75,16 @@ class Config:
         self.include_pi = bool(e["include_pi"])
         self.point_feats = int(e["point_feats"])
         self.enc_eps = float(e["norm_eps"])
+        x = cfg.get("extensions", {})
+        self.global_condition = bool(x.get("global_condition", False))
+        self.boundary_gru = bool(x.get("boundary_gru", False))
+        self.gru_hidden = int(x.get("gru_hidden", 0))
+        self.boundary_prefix = bool(x.get("boundary_prefix", False))
+        v = cfg["vocab"]
+        self.bos, self.eos = int(v["bos"]), int(v["eos"])
+        # P* (a patch token that starts a fan): after P, B and O
+        self.fan_begin = int(v["n_patch"]) + int(v["n_block"]) + int(v["n_offset"])
+        self.fan_end = self.fan_begin + int(v["n_patch"])
 
 
 def window_start(p, window, slide):
@@ -254,6 +274,53 @@ def project_condition(sd, cfg, latents):
     rest = linear(latents[1:], sd, "conditioner.cond_proj")
     c = linear(torch.cat([head, rest], dim=0), sd, "linear")
     return layer_norm(c, sd, "norm", 1e-5)
+
+
+# ---- MeshMosaic extensions (meshmosaic.md §3) ----------------------------------------------------
+
+@torch.no_grad()
+def global_condition(sd, cfg, points):
+    """Global cloud -> (n_latents + 1, C): the same encoder and projections, then Linear C->C."""
+    c = project_condition(sd, cfg, encode_points(sd, cfg, points))
+    return linear(c, sd, "global_condition.proj")
+
+
+@torch.no_grad()
+def boundary_gru_token(sd, cfg, tokens):
+    """Boundary tokens -> (1, C). torch.nn.GRU with the file's weights, h0 = 0."""
+    ids = list(tokens) if len(tokens) > 0 else [cfg.eos]
+    gru = torch.nn.GRU(cfg.n_embd, cfg.gru_hidden, num_layers=1)
+    gru.load_state_dict({k: sd["boundary_gru.gru." + k] for k in
+                         ("weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0")})
+    x = sd["transformer.wte.weight"][torch.tensor(ids, dtype=torch.int64)]     # (T, C)
+    _, h_n = gru(x[:, None, :])                                                 # (1, 1, H)
+    return linear(h_n[0], sd, "boundary_gru.proj")
+
+
+@torch.no_grad()
+def patch_condition(sd, cfg, local_points, global_points=None, boundary=()):
+    """Cross-attention context: local 257, then global 257, then the GRU token, as switched on."""
+    parts = [project_condition(sd, cfg, encode_points(sd, cfg, local_points))]
+    if cfg.global_condition:
+        parts.append(global_condition(sd, cfg, global_points))
+    if cfg.boundary_gru:
+        parts.append(boundary_gru_token(sd, cfg, boundary))
+    return torch.cat(parts, dim=0)
+
+
+def patch_prompt(cfg, boundary):
+    """[boundary..., BOS] with the prefix on, else [BOS]. A boundary longer than window - 1 is cut
+    from the front at the first fan start (P*) that leaves at most window - 1 tokens; None when
+    there is no such fan start."""
+    boundary = list(boundary) if cfg.boundary_prefix else []
+    room = cfg.window - 1
+    if len(boundary) > room:
+        starts = [i for i in range(len(boundary) - room, len(boundary))
+                  if cfg.fan_begin <= boundary[i] < cfg.fan_end]
+        if not starts:
+            return None
+        boundary = boundary[starts[0]:]
+    return boundary + [cfg.bos]
 
 
 # ---- .mmw input -------------------------------------------------------------------------------------
