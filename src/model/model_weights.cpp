@@ -72,10 +72,11 @@ Result<const float*> TensorMap::f32(const std::string& name, const std::vector<i
   return it->second.data.data();
 }
 
-TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed) {
+TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed, bool zero_extensions) {
   TensorMap map;
   RandomInit init;
   init.seed = seed;
+  init.zero_extensions = zero_extensions;
   for (const TensorSpec& s : expected_tensors(config)) {
     TensorMap::Tensor tensor;
     tensor.shape = s.shape;

@@ -39,8 +39,8 @@ class TensorMap : public TensorSource {
 };
 
 // Every tensor of `config` (expected_tensors) with the same deterministic random values
-// `meshmosaic-weights random --seed` writes (random_tensor_values).
-TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed);
+// `meshmosaic-weights random --seed [--zero-extensions]` writes (random_tensor_values).
+TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed, bool zero_extensions = false);
 
 struct BlockWeights {
   const float* norm_1 = nullptr;      // (C)
