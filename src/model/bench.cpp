@@ -13,6 +13,7 @@
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/encoder.h"
 #include "meshmosaic/model/loader.h"
+#include "meshmosaic/model/patch_engine.h"
 #include "meshmosaic/model/session.h"
 
 namespace mm {
@@ -91,7 +92,14 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   Rng rng(1);
   for (float& v : points) v = static_cast<float>(rng.uniform() * 1.9 - 0.95);
   double t0 = now_seconds();
-  MM_ASSIGN_OR_RETURN(Condition cond, encode_condition(model, points.data(), r.n_points, o.n_threads));
+  // The whole per-patch context: with the MeshMosaic extensions the same cloud serves as the global
+  // one and the GRU reads its no-boundary placeholder (flags off: encode_condition alone).
+  PatchInputs inputs;
+  inputs.local_points = points.data();
+  inputs.n_local = r.n_points;
+  inputs.global_points = points.data();
+  inputs.n_global = r.n_points;
+  MM_ASSIGN_OR_RETURN(Condition cond, build_patch_condition(model, inputs, o.n_threads));
   r.encoder_seconds = now_seconds() - t0;
 
   MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads));
