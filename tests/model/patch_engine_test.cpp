@@ -327,6 +327,26 @@ TEST(PatchEngine, GeneratesAfterTheBoundaryPrefix) {
   EXPECT_EQ(out->tokens, gen->tokens);
 }
 
+TEST(PatchEngine, SameResultForAnyThreadCount) {
+  const auto t = make_model(tiny("gru,global,prefix"), 16);
+  const std::vector<float> local = random_points(64, 17), global = random_points(64, 18);
+  const std::vector<int32_t> boundary = mesh_tokens(t->config, 50, 19, 5);
+  const PatchInputs in{local.data(), 64, global.data(), 64, boundary};
+  PatchSampling sampling;
+  sampling.sampler.seed = 4;
+  sampling.max_new_tokens = 60;
+  auto ref_cond = build_patch_condition(t->model, in, 1);
+  auto ref_out = generate_patch(t->model, in, sampling, 1);
+  ASSERT_TRUE(ref_cond.ok() && ref_out.ok());
+  for (int nt : {2, 3}) {
+    auto cond = build_patch_condition(t->model, in, nt);
+    auto out = generate_patch(t->model, in, sampling, nt);
+    ASSERT_TRUE(cond.ok() && out.ok());
+    EXPECT_EQ(cond->data, ref_cond->data) << nt << " threads";
+    EXPECT_EQ(out->tokens, ref_out->tokens) << nt << " threads";
+  }
+}
+
 TEST(PatchEngine, Errors) {
   const auto t = make_model(tiny("gru,global,prefix"), 13);
   const ModelConfig& c = t->config;
