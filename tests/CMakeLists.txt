@@ -16,7 +16,10 @@ foreach(test_dir ${MM_TEST_DIRS})
       MM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
       MM_BINARY_DIR="${CMAKE_BINARY_DIR}")
     mm_target_options(test_${module})
-    gtest_discover_tests(test_${module} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "unit;${module}")
+    # ctest runs tests side by side on few cores: spinning OpenMP workers would steal the time of
+    # the threads doing the work.
+    gtest_discover_tests(test_${module} DISCOVERY_TIMEOUT 60
+      PROPERTIES LABELS "unit;${module}" ENVIRONMENT "OMP_WAIT_POLICY=passive")
   endif()
   file(GLOB py_tests CONFIGURE_DEPENDS ${test_dir}/*_test.py)
   if(py_tests AND MESHMOSAIC_PYTHON AND NOT MESHMOSAIC_SANITIZE)

@@ -62,7 +62,7 @@ TEST(MeshmosaicCli, TinyRandomModelEndToEnd) {
   ASSERT_FALSE(model.empty());
   const std::string spot = testing_util::data_path("spot.obj");
   const std::string common = " --model " + model + " --max-patch-tokens 240 --patch-faces 1500 --grammar";
-  const RunResult r = run("meshmosaic " + spot + " " + dir.file("a.obj") + common + " --seed 7 --report " + dir.file("a.json"), dir);
+  const RunResult r = run("meshmosaic " + spot + " " + dir.file("a.obj") + common + " --seed 7 --threads 1 --report " + dir.file("a.json"), dir);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   auto mesh = read_mesh(dir.file("a.obj"));
   ASSERT_TRUE(mesh.ok()) << mesh.status().message();
@@ -80,12 +80,33 @@ TEST(MeshmosaicCli, TinyRandomModelEndToEnd) {
   EXPECT_NE(report["generator"].get<std::string>().find("model "), std::string::npos);
 
   // Same seed, same bytes, at any thread count; another seed, another mesh.
-  ASSERT_EQ(run("meshmosaic " + spot + " " + dir.file("b.obj") + common + " --seed 7 --threads 1 -q", dir).exit_code, 0);
-  ASSERT_EQ(run("meshmosaic " + spot + " " + dir.file("c.obj") + common + " --seed 7 --threads 2 -q", dir).exit_code, 0);
+  // (Threads > 1 only where needed: with a model this small, parallel regions cost more than
+  // they save, and much more when ctest runs tests side by side.)
+  ASSERT_EQ(run("meshmosaic " + spot + " " + dir.file("b.obj") + common + " --seed 7 --threads 2 -q", dir).exit_code, 0);
   EXPECT_EQ(testing_util::read_bytes(dir.file("a.obj")), testing_util::read_bytes(dir.file("b.obj")));
-  EXPECT_EQ(testing_util::read_bytes(dir.file("b.obj")), testing_util::read_bytes(dir.file("c.obj")));
-  ASSERT_EQ(run("meshmosaic " + spot + " " + dir.file("d.obj") + common + " --seed 8 -q", dir).exit_code, 0);
+  ASSERT_EQ(run("meshmosaic " + spot + " " + dir.file("d.obj") + common + " --seed 8 --threads 1 -q", dir).exit_code, 0);
   EXPECT_NE(testing_util::read_bytes(dir.file("a.obj")), testing_util::read_bytes(dir.file("d.obj")));
+}
+
+// All MeshMosaic extensions on: global cloud, boundary GRU and boundary prefix reach the engine.
+TEST(MeshmosaicCli, TinyRandomModelWithExtensionsEndToEnd) {
+  TempDir dir;
+  const std::string model = dir.file("tinyx.mmw");
+  ASSERT_EQ(run("meshmosaic-weights random --preset tiny --extensions gru,global,prefix " + model, dir).exit_code, 0);
+  const RunResult r = run("meshmosaic " + testing_util::data_path("spot.obj") + " " + dir.file("x.obj") + " --model " +
+                              model + " --max-patch-tokens 120 --patch-faces 1500 --grammar --threads 1 -q --report " +
+                              dir.file("x.json"),
+                          dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("x.json")));
+  EXPECT_NE(report["generator"].get<std::string>().find("global gru prefix"), std::string::npos);
+  size_t with_prefix = 0;
+  for (const auto& p : report["patches"]) {
+    // The prompt is the boundary's tokens then BOS: longer than [BOS] exactly when there is a boundary.
+    EXPECT_EQ(p["prompt_tokens"].get<int>() > 1, p["boundary_faces"].get<int>() > 0);
+    with_prefix += p["prompt_tokens"].get<int>() > 1;
+  }
+  EXPECT_GE(with_prefix, 1u);
 }
 
 TEST(MeshmosaicCli, HelpAndVersion) {
