@@ -143,7 +143,8 @@ void attention(const AttentionArgs& a, int n_threads) {
 #pragma omp parallel num_threads(nt)
     {
       float* scores = detail::thread_scratch(kSlotScores, size_t(std::max(a.n_kv, 1)));
-#pragma omp for schedule(static)
+      // Dynamic, as in matvec: a descheduled thread does not hold up a fixed share of the heads.
+#pragma omp for schedule(dynamic, 1)
       for (int t = 0; t < n_tasks; ++t) attend_one(a, t / a.n_q, t % a.n_q, scores);
     }
     return;

@@ -330,8 +330,10 @@ inline void dot_rows_portable(const float* w, int64_t ldw, const float* x, int k
   }
 }
 
-// Rows per parallel work unit: multiples of 16 keep cache lines of y with one thread.
-constexpr int64_t kRowUnit = 16;
+// Rows per work chunk of the matrix-vector products: 64 rows of a 1280-wide f32 weight are 320 KB,
+// long enough to amortise taking a chunk, short enough that the chunks of a (1280..5120)-row
+// matrix balance over the threads.
+constexpr int64_t kMatvecChunk = 64;
 // Below these sizes a parallel region costs more than it saves: run on the calling thread.
 constexpr int64_t kMinParallelMatvec = 16 * 1024;       // n·k
 constexpr int64_t kMinParallelGemm = 256 * 1024;        // m·n·k
@@ -369,26 +371,23 @@ void gemm_nn_serial(const float* a, int64_t lda, const float* b, int64_t ldb, fl
   gemm_serial(BLayout::nn, a, lda, b, ldb, nullptr, c, ldc, m, n, k, accumulate);
 }
 
+// The matrix-vector products hand out fixed chunks of rows dynamically: which thread computes a
+// chunk changes from run to run, the arithmetic of each row does not, so results stay bitwise
+// the same at any thread count. On a machine shared with other work a thread that is descheduled
+// mid-product no longer holds up a fixed half of the rows; the others take its chunks.
 void matvec(const float* w, int64_t ldw, const float* x, const float* bias, float* y, int n, int k,
             int n_threads, bool accumulate) {
   if (int64_t(n) * k < kMinParallelMatvec) n_threads = 1;
-  const int nt = std::max(1, std::min(n_threads, int((n + kRowUnit - 1) / kRowUnit)));
-#pragma omp parallel num_threads(nt)
-  {
-    int64_t r0, r1;
-    split_range(n, omp_get_num_threads(), omp_get_thread_num(), kRowUnit, &r0, &r1);
-    if (!accumulate) {
-      detail::dot_rows(w + r0 * ldw, ldw, x, k, r1 - r0, y + r0);
-      if (bias) {
-        for (int64_t r = r0; r < r1; ++r) y[r] += bias[r];
-      }
-    } else {
-      float buf[64];
-      for (int64_t c0 = r0; c0 < r1; c0 += 64) {
-        const int64_t c1 = std::min(r1, c0 + 64);
-        detail::dot_rows(w + c0 * ldw, ldw, x, k, c1 - c0, buf);
-        for (int64_t r = c0; r < c1; ++r) y[r] += bias ? buf[r - c0] + bias[r] : buf[r - c0];
-      }
+  const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
+  const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
+  for (int64_t c = 0; c < n_chunks; ++c) {
+    const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+    float buf[kMatvecChunk];  // (r1 − r0) dot products
+    detail::dot_rows(w + r0 * ldw, ldw, x, k, r1 - r0, buf);
+    for (int64_t r = r0; r < r1; ++r) {
+      const float v = bias ? buf[r - r0] + bias[r] : buf[r - r0];
+      y[r] = accumulate ? y[r] + v : v;
     }
   }
 }
@@ -396,18 +395,15 @@ void matvec(const float* w, int64_t ldw, const float* x, const float* bias, floa
 void matvec_swiglu(const float* w1, const float* w2, int64_t ldw, const float* x, float* h, int n,
                    int k, int n_threads) {
   if (2 * int64_t(n) * k < kMinParallelMatvec) n_threads = 1;
-  const int nt = std::max(1, std::min(n_threads, int((n + kRowUnit - 1) / kRowUnit)));
-#pragma omp parallel num_threads(nt)
-  {
-    int64_t r0, r1;
-    split_range(n, omp_get_num_threads(), omp_get_thread_num(), kRowUnit, &r0, &r1);
-    float g[64], u[64];
-    for (int64_t c0 = r0; c0 < r1; c0 += 64) {
-      const int64_t c1 = std::min(r1, c0 + 64);
-      detail::dot_rows(w1 + c0 * ldw, ldw, x, k, c1 - c0, g);
-      detail::dot_rows(w2 + c0 * ldw, ldw, x, k, c1 - c0, u);
-      silu_mul(g, u, h + c0, c1 - c0);
-    }
+  const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
+  const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
+  for (int64_t c = 0; c < n_chunks; ++c) {
+    const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+    float g[kMatvecChunk], u[kMatvecChunk];  // (r1 − r0) gate and up values
+    detail::dot_rows(w1 + r0 * ldw, ldw, x, k, r1 - r0, g);
+    detail::dot_rows(w2 + r0 * ldw, ldw, x, k, r1 - r0, u);
+    silu_mul(g, u, h + r0, r1 - r0);
   }
 }
 

@@ -3,6 +3,7 @@
 #include <sys/resource.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -31,6 +32,15 @@ int64_t status_kb(const char* key) {
     if (line.rfind(k, 0) == 0) return std::atoll(line.c_str() + k.size());
   }
   return 0;
+}
+
+// 1-minute load average: the machine may be shared, and the figures are only as good as the
+// CPU time the benchmark actually got.
+double load_average() {
+  std::ifstream in("/proc/loadavg");
+  double v = -1.0;
+  in >> v;
+  return v;
 }
 
 std::vector<int32_t> random_tokens(int n, int vocab, int bos, uint64_t seed) {
@@ -72,9 +82,17 @@ nlohmann::json figure_json(const DecodeFigure& f) {
 
 Result<BenchResult> run_bench(const BenchOptions& o) {
   BenchResult r;
+  r.load_average_start = load_average();
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  r.omp_wait_policy = policy ? policy : "default";
   r.isa = kernels::isa_name(kernels::active_isa());
   r.n_threads = o.n_threads;
+  double t0 = now_seconds();
   MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(o.model_path));
+  r.load_seconds = now_seconds() - t0;
+  // Open + validate + bind maps the file and copies nothing: this is the resident set before any
+  // weight is read.
+  r.rss_after_load_bytes = status_kb("VmRSS") * 1024;
   const Model& model = loaded.model;
   const ModelConfig& c = model.config();
   const DecoderConfig& d = c.decoder;
@@ -90,7 +108,7 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   std::vector<float> points(size_t(r.n_points) * (3 + c.encoder.point_feats));
   Rng rng(1);
   for (float& v : points) v = static_cast<float>(rng.uniform() * 1.9 - 0.95);
-  double t0 = now_seconds();
+  t0 = now_seconds();
   MM_ASSIGN_OR_RETURN(Condition cond, encode_condition(model, points.data(), r.n_points, o.n_threads));
   r.encoder_seconds = now_seconds() - t0;
 
@@ -123,6 +141,7 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   r.rss_file_bytes = status_kb("RssFile") * 1024;
   r.rss_anon_bytes = status_kb("RssAnon") * 1024;
 
+  r.load_average_end = load_average();
   // Last, so that its buffer does not count in the peak resident memory above.
   r.read_bandwidth = kernels::measure_read_bandwidth(size_t(o.bandwidth_gib * double(1 << 30)), o.n_threads);
   for (DecodeFigure* f : {&r.short_ctx, &r.mid_ctx, &r.full_ctx}) {
@@ -134,6 +153,9 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
 std::string BenchResult::to_json() const {
   nlohmann::json j = {{"isa", isa},
                       {"threads", n_threads},
+                      {"omp_wait_policy", omp_wait_policy},
+                      {"load_average_start", load_average_start},
+                      {"load_average_end", load_average_end},
                       {"decode_tokens_per_s", short_ctx.tokens_per_s},
                       {"decode_tokens_per_s_full_window", full_ctx.tokens_per_s},
                       {"prefill_tokens_per_s", prefill_tokens_per_s},
@@ -141,6 +163,8 @@ std::string BenchResult::to_json() const {
                       {"prefill_seconds", prefill_seconds},
                       {"encoder_seconds", encoder_seconds},
                       {"encoder_points", n_points},
+                      {"load_seconds", load_seconds},
+                      {"rss_after_load_bytes", rss_after_load_bytes},
                       {"peak_rss_bytes", peak_rss_bytes},
                       {"rss_file_bytes", rss_file_bytes},
                       {"rss_anon_bytes", rss_anon_bytes},
@@ -158,6 +182,12 @@ std::string BenchResult::to_table() const {
   std::ostringstream s;
   std::snprintf(buf, sizeof(buf), "isa %s, %d threads; read bandwidth %.1f GB/s; weights read per token %.1f MB\n",
                 isa.c_str(), n_threads, read_bandwidth * 1e-9, weight_bytes_per_token * 1e-6);
+  s << buf;
+  std::snprintf(buf, sizeof(buf), "OMP_WAIT_POLICY %s; 1-min load average %.2f at start, %.2f at end\n",
+                omp_wait_policy.c_str(), load_average_start, load_average_end);
+  s << buf;
+  std::snprintf(buf, sizeof(buf), "load + validation          %9.3f s (resident after load %.1f MiB)\n", load_seconds,
+                rss_after_load_bytes / 1048576.0);
   s << buf;
   std::snprintf(buf, sizeof(buf), "encoder (%d points)        %9.3f s\n", n_points, encoder_seconds);
   s << buf;

@@ -29,6 +29,11 @@ struct DecodeFigure {
 struct BenchResult {
   std::string isa;
   int n_threads = 1;
+  std::string omp_wait_policy;        // OMP_WAIT_POLICY as set in the environment, or "default"
+  double load_average_start = 0.0;    // 1-minute load average of the machine before and after
+  double load_average_end = 0.0;
+  double load_seconds = 0.0;          // open, validate and bind the model file (mmap, no copy)
+  int64_t rss_after_load_bytes = 0;   // resident set right after loading
   double encoder_seconds = 0.0;
   int n_points = 0;
   int prefill_tokens = 0;
