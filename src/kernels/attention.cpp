@@ -21,25 +21,26 @@ constexpr int kSmallQueries = 8;   // below this, the per-query path
 enum ScratchSlotId { kSlotScores = 2 };
 
 // out (dim) = Σ_j p[j] · v(j, :), v row stride v_row.
+// 128 dims (8 zmm accumulators) per pass over the rows of v: for DeepMesh's head size the values
+// are streamed once, each row's two 256-byte halves read back to back (a decoding step at a full
+// window reads ~0.8 GB of cache per token, most of it here and in the score dot products).
+template <int W>
+MM_TARGET_AVX512 inline void weighted_sum_cols_avx512(const float* p, const float* v, int64_t v_row, int n,
+                                                      float* out) {
+  __m512 acc[W];
+  for (int c = 0; c < W; ++c) acc[c] = _mm512_setzero_ps();
+  for (int j = 0; j < n; ++j, v += v_row) {
+    const __m512 pj = _mm512_set1_ps(p[j]);
+    for (int c = 0; c < W; ++c) acc[c] = _mm512_fmadd_ps(pj, _mm512_loadu_ps(v + 16 * c), acc[c]);
+  }
+  for (int c = 0; c < W; ++c) _mm512_storeu_ps(out + 16 * c, acc[c]);
+}
+
 MM_TARGET_AVX512 void weighted_sum_avx512(const float* p, const float* v, int64_t v_row, int n,
                                           int dim, float* out) {
   int d0 = 0;
-  for (; d0 + 64 <= dim; d0 += 64) {
-    __m512 acc0 = _mm512_setzero_ps(), acc1 = _mm512_setzero_ps();
-    __m512 acc2 = _mm512_setzero_ps(), acc3 = _mm512_setzero_ps();
-    const float* vj = v + d0;
-    for (int j = 0; j < n; ++j, vj += v_row) {
-      const __m512 pj = _mm512_set1_ps(p[j]);
-      acc0 = _mm512_fmadd_ps(pj, _mm512_loadu_ps(vj), acc0);
-      acc1 = _mm512_fmadd_ps(pj, _mm512_loadu_ps(vj + 16), acc1);
-      acc2 = _mm512_fmadd_ps(pj, _mm512_loadu_ps(vj + 32), acc2);
-      acc3 = _mm512_fmadd_ps(pj, _mm512_loadu_ps(vj + 48), acc3);
-    }
-    _mm512_storeu_ps(out + d0, acc0);
-    _mm512_storeu_ps(out + d0 + 16, acc1);
-    _mm512_storeu_ps(out + d0 + 32, acc2);
-    _mm512_storeu_ps(out + d0 + 48, acc3);
-  }
+  for (; d0 + 128 <= dim; d0 += 128) weighted_sum_cols_avx512<8>(p, v + d0, v_row, n, out + d0);
+  for (; d0 + 64 <= dim; d0 += 64) weighted_sum_cols_avx512<4>(p, v + d0, v_row, n, out + d0);
   for (; d0 < dim; d0 += 16) {
     const __mmask16 mask = static_cast<__mmask16>(dim - d0 >= 16 ? 0xffffu : (1u << (dim - d0)) - 1u);
     __m512 acc = _mm512_setzero_ps();

@@ -24,6 +24,13 @@ double now_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+// User + system CPU time of the whole process (all threads).
+double cpu_seconds() {
+  struct rusage ru {};
+  getrusage(RUSAGE_SELF, &ru);
+  return double(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) + 1e-6 * double(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+}
+
 int64_t status_kb(const char* key) {
   std::ifstream in("/proc/self/status");
   std::string line;
@@ -60,12 +67,13 @@ Result<DecodeFigure> time_steps(Session& session, int steps, double weight_bytes
   f.context = window_start(c.decoder, session.n_tokens()) > 0 ? session.n_tokens() - window_start(c.decoder, session.n_tokens()) + 1
                                                                   : session.n_tokens() + 1;
   double kv = 0.0;
-  const double t0 = now_seconds();
+  const double t0 = now_seconds(), c0 = cpu_seconds();
   for (int i = 0; i < steps; ++i) {
     MM_RETURN_IF_ERROR(session.step(static_cast<int32_t>(rng.below(uint64_t(c.decoder.vocab_size - 2)))).status());
     kv += session.last_step_kv_bytes();
   }
   const double dt = now_seconds() - t0;
+  f.cpu_share = (cpu_seconds() - c0) / (dt * session.n_threads());
   f.tokens_per_s = steps / dt;
   f.bytes_per_token = weight_bytes + kv / steps;
   return f;
@@ -75,7 +83,8 @@ nlohmann::json figure_json(const DecodeFigure& f) {
   return {{"context", f.context},
           {"tokens_per_s", f.tokens_per_s},
           {"bytes_per_token", f.bytes_per_token},
-          {"roofline_fraction", f.roofline_fraction}};
+          {"roofline_fraction", f.roofline_fraction},
+          {"cpu_share", f.cpu_share}};
 }
 
 }  // namespace
@@ -121,8 +130,10 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   // Prefill of a rebuild-sized prompt, then decoding after it.
   const auto prompt = random_tokens(r.prefill_tokens, d.vocab_size, c.vocab.bos, 3);
   t0 = now_seconds();
+  const double c0 = cpu_seconds();
   MM_RETURN_IF_ERROR(session.begin(prompt).status());
   r.prefill_seconds = now_seconds() - t0;
+  r.prefill_cpu_share = (cpu_seconds() - c0) / (r.prefill_seconds * o.n_threads);
   r.prefill_tokens_per_s = r.prefill_tokens / r.prefill_seconds;
   if (r.prefill_tokens + o.decode_steps <= d.window) {
     MM_ASSIGN_OR_RETURN(r.mid_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 4));
@@ -161,6 +172,7 @@ std::string BenchResult::to_json() const {
                       {"prefill_tokens_per_s", prefill_tokens_per_s},
                       {"prefill_tokens", prefill_tokens},
                       {"prefill_seconds", prefill_seconds},
+                      {"prefill_cpu_share", prefill_cpu_share},
                       {"encoder_seconds", encoder_seconds},
                       {"encoder_points", n_points},
                       {"load_seconds", load_seconds},
@@ -191,15 +203,16 @@ std::string BenchResult::to_table() const {
   s << buf;
   std::snprintf(buf, sizeof(buf), "encoder (%d points)        %9.3f s\n", n_points, encoder_seconds);
   s << buf;
-  std::snprintf(buf, sizeof(buf), "prefill (%d tokens)       %9.1f tokens/s (%.2f s)\n", prefill_tokens,
-                prefill_tokens_per_s, prefill_seconds);
+  std::snprintf(buf, sizeof(buf), "prefill (%d tokens)       %9.1f tokens/s (%.2f s, CPU share %.2f)\n", prefill_tokens,
+                prefill_tokens_per_s, prefill_seconds, prefill_cpu_share);
   s << buf;
-  s << "decode         context   tokens/s   MB/token   roofline tokens/s   fraction\n";
+  s << "decode         context   tokens/s   MB/token   roofline tokens/s   fraction   CPU share\n";
   for (auto [name, f] : {std::pair<const char*, const DecodeFigure*>{"short", &short_ctx}, {"mid", &mid_ctx},
                          {"full window", &full_ctx}}) {
     if (f->context == 0) continue;
-    std::snprintf(buf, sizeof(buf), "  %-12s %7lld %10.2f %10.1f %19.2f %10.2f\n", name, static_cast<long long>(f->context),
-                  f->tokens_per_s, f->bytes_per_token * 1e-6, read_bandwidth / f->bytes_per_token, f->roofline_fraction);
+    std::snprintf(buf, sizeof(buf), "  %-12s %7lld %10.2f %10.1f %19.2f %10.2f %11.2f\n", name,
+                  static_cast<long long>(f->context), f->tokens_per_s, f->bytes_per_token * 1e-6,
+                  read_bandwidth / f->bytes_per_token, f->roofline_fraction, f->cpu_share);
     s << buf;
   }
   std::snprintf(buf, sizeof(buf), "memory: peak RSS %.2f GiB (model file %.2f GiB; resident now: file-backed %.2f GiB, private %.2f GiB)\n",

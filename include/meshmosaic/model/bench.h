@@ -24,6 +24,7 @@ struct DecodeFigure {
   double tokens_per_s = 0.0;
   double bytes_per_token = 0.0;  // weights + KV cache + condition K/V read per token (average)
   double roofline_fraction = 0.0;
+  double cpu_share = 0.0;        // process CPU time / (wall time · threads) while timing
 };
 
 struct BenchResult {
@@ -39,6 +40,7 @@ struct BenchResult {
   int prefill_tokens = 0;
   double prefill_seconds = 0.0;
   double prefill_tokens_per_s = 0.0;
+  double prefill_cpu_share = 0.0;  // process CPU time / (wall time · threads) during the prefill
   DecodeFigure short_ctx, mid_ctx, full_ctx;  // full_ctx.context == 0 when skipped
   double read_bandwidth = 0.0;   // bytes/s
   double weight_bytes_per_token = 0.0;
