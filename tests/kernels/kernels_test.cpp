@@ -218,7 +218,8 @@ TEST_P(KernelTest, ResultsDoNotDependOnThreadCount) {
       a.k = w2.data();
       a.k_row = 300;
       a.k_head = 60;
-      a.v = x.data();
+      // 100 value rows: x has only m = 50, so take rows 150 … 249 of w (q uses rows 0 … 69).
+      a.v = w.data() + 150 * 300;
       a.v_row = 300;
       a.v_head = 60;
       std::vector<float> o(size_t(n_q) * 300);
