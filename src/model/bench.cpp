@@ -3,6 +3,7 @@
 #include <sys/resource.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -24,6 +25,13 @@ double now_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+// User + system CPU time of the whole process (all threads).
+double cpu_seconds() {
+  struct rusage ru {};
+  getrusage(RUSAGE_SELF, &ru);
+  return double(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) + 1e-6 * double(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+}
+
 int64_t status_kb(const char* key) {
   std::ifstream in("/proc/self/status");
   std::string line;
@@ -32,6 +40,15 @@ int64_t status_kb(const char* key) {
     if (line.rfind(k, 0) == 0) return std::atoll(line.c_str() + k.size());
   }
   return 0;
+}
+
+// 1-minute load average: the machine may be shared, and the figures are only as good as the
+// CPU time the benchmark actually got.
+double load_average() {
+  std::ifstream in("/proc/loadavg");
+  double v = -1.0;
+  in >> v;
+  return v;
 }
 
 std::vector<int32_t> random_tokens(int n, int vocab, int bos, uint64_t seed) {
@@ -51,12 +68,13 @@ Result<DecodeFigure> time_steps(Session& session, int steps, double weight_bytes
   f.context = window_start(c.decoder, session.n_tokens()) > 0 ? session.n_tokens() - window_start(c.decoder, session.n_tokens()) + 1
                                                                   : session.n_tokens() + 1;
   double kv = 0.0;
-  const double t0 = now_seconds();
+  const double t0 = now_seconds(), c0 = cpu_seconds();
   for (int i = 0; i < steps; ++i) {
     MM_RETURN_IF_ERROR(session.step(static_cast<int32_t>(rng.below(uint64_t(c.decoder.vocab_size - 2)))).status());
     kv += session.last_step_kv_bytes();
   }
   const double dt = now_seconds() - t0;
+  f.cpu_share = (cpu_seconds() - c0) / (dt * session.n_threads());
   f.tokens_per_s = steps / dt;
   f.bytes_per_token = weight_bytes + kv / steps;
   return f;
@@ -66,16 +84,25 @@ nlohmann::json figure_json(const DecodeFigure& f) {
   return {{"context", f.context},
           {"tokens_per_s", f.tokens_per_s},
           {"bytes_per_token", f.bytes_per_token},
-          {"roofline_fraction", f.roofline_fraction}};
+          {"roofline_fraction", f.roofline_fraction},
+          {"cpu_share", f.cpu_share}};
 }
 
 }  // namespace
 
 Result<BenchResult> run_bench(const BenchOptions& o) {
   BenchResult r;
+  r.load_average_start = load_average();
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  r.omp_wait_policy = policy ? policy : "default";
   r.isa = kernels::isa_name(kernels::active_isa());
   r.n_threads = o.n_threads;
+  double t0 = now_seconds();
   MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(o.model_path));
+  r.load_seconds = now_seconds() - t0;
+  // Open + validate + bind maps the file and copies nothing: this is the resident set before any
+  // weight is read.
+  r.rss_after_load_bytes = status_kb("VmRSS") * 1024;
   const Model& model = loaded.model;
   const ModelConfig& c = model.config();
   const DecoderConfig& d = c.decoder;
@@ -91,7 +118,7 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   std::vector<float> points(size_t(r.n_points) * (3 + c.encoder.point_feats));
   Rng rng(1);
   for (float& v : points) v = static_cast<float>(rng.uniform() * 1.9 - 0.95);
-  double t0 = now_seconds();
+  t0 = now_seconds();
   // The whole per-patch context: with the MeshMosaic extensions the same cloud serves as the global
   // one and the GRU reads its no-boundary placeholder (flags off: encode_condition alone).
   PatchInputs inputs;
@@ -111,8 +138,10 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   // Prefill of a rebuild-sized prompt, then decoding after it.
   const auto prompt = random_tokens(r.prefill_tokens, d.vocab_size, c.vocab.bos, 3);
   t0 = now_seconds();
+  const double c0 = cpu_seconds();
   MM_RETURN_IF_ERROR(session.begin(prompt).status());
   r.prefill_seconds = now_seconds() - t0;
+  r.prefill_cpu_share = (cpu_seconds() - c0) / (r.prefill_seconds * o.n_threads);
   r.prefill_tokens_per_s = r.prefill_tokens / r.prefill_seconds;
   if (r.prefill_tokens + o.decode_steps <= d.window) {
     MM_ASSIGN_OR_RETURN(r.mid_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 4));
@@ -131,6 +160,7 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   r.rss_file_bytes = status_kb("RssFile") * 1024;
   r.rss_anon_bytes = status_kb("RssAnon") * 1024;
 
+  r.load_average_end = load_average();
   // Last, so that its buffer does not count in the peak resident memory above.
   r.read_bandwidth = kernels::measure_read_bandwidth(size_t(o.bandwidth_gib * double(1 << 30)), o.n_threads);
   for (DecodeFigure* f : {&r.short_ctx, &r.mid_ctx, &r.full_ctx}) {
@@ -142,13 +172,19 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
 std::string BenchResult::to_json() const {
   nlohmann::json j = {{"isa", isa},
                       {"threads", n_threads},
+                      {"omp_wait_policy", omp_wait_policy},
+                      {"load_average_start", load_average_start},
+                      {"load_average_end", load_average_end},
                       {"decode_tokens_per_s", short_ctx.tokens_per_s},
                       {"decode_tokens_per_s_full_window", full_ctx.tokens_per_s},
                       {"prefill_tokens_per_s", prefill_tokens_per_s},
                       {"prefill_tokens", prefill_tokens},
                       {"prefill_seconds", prefill_seconds},
+                      {"prefill_cpu_share", prefill_cpu_share},
                       {"encoder_seconds", encoder_seconds},
                       {"encoder_points", n_points},
+                      {"load_seconds", load_seconds},
+                      {"rss_after_load_bytes", rss_after_load_bytes},
                       {"peak_rss_bytes", peak_rss_bytes},
                       {"rss_file_bytes", rss_file_bytes},
                       {"rss_anon_bytes", rss_anon_bytes},
@@ -167,17 +203,24 @@ std::string BenchResult::to_table() const {
   std::snprintf(buf, sizeof(buf), "isa %s, %d threads; read bandwidth %.1f GB/s; weights read per token %.1f MB\n",
                 isa.c_str(), n_threads, read_bandwidth * 1e-9, weight_bytes_per_token * 1e-6);
   s << buf;
+  std::snprintf(buf, sizeof(buf), "OMP_WAIT_POLICY %s; 1-min load average %.2f at start, %.2f at end\n",
+                omp_wait_policy.c_str(), load_average_start, load_average_end);
+  s << buf;
+  std::snprintf(buf, sizeof(buf), "load + validation          %9.3f s (resident after load %.1f MiB)\n", load_seconds,
+                rss_after_load_bytes / 1048576.0);
+  s << buf;
   std::snprintf(buf, sizeof(buf), "encoder (%d points)        %9.3f s\n", n_points, encoder_seconds);
   s << buf;
-  std::snprintf(buf, sizeof(buf), "prefill (%d tokens)       %9.1f tokens/s (%.2f s)\n", prefill_tokens,
-                prefill_tokens_per_s, prefill_seconds);
+  std::snprintf(buf, sizeof(buf), "prefill (%d tokens)       %9.1f tokens/s (%.2f s, CPU share %.2f)\n", prefill_tokens,
+                prefill_tokens_per_s, prefill_seconds, prefill_cpu_share);
   s << buf;
-  s << "decode         context   tokens/s   MB/token   roofline tokens/s   fraction\n";
+  s << "decode         context   tokens/s   MB/token   roofline tokens/s   fraction   CPU share\n";
   for (auto [name, f] : {std::pair<const char*, const DecodeFigure*>{"short", &short_ctx}, {"mid", &mid_ctx},
                          {"full window", &full_ctx}}) {
     if (f->context == 0) continue;
-    std::snprintf(buf, sizeof(buf), "  %-12s %7lld %10.2f %10.1f %19.2f %10.2f\n", name, static_cast<long long>(f->context),
-                  f->tokens_per_s, f->bytes_per_token * 1e-6, read_bandwidth / f->bytes_per_token, f->roofline_fraction);
+    std::snprintf(buf, sizeof(buf), "  %-12s %7lld %10.2f %10.1f %19.2f %10.2f %11.2f\n", name,
+                  static_cast<long long>(f->context), f->tokens_per_s, f->bytes_per_token * 1e-6,
+                  read_bandwidth / f->bytes_per_token, f->roofline_fraction, f->cpu_share);
     s << buf;
   }
   std::snprintf(buf, sizeof(buf), "memory: peak RSS %.2f GiB (model file %.2f GiB; resident now: file-backed %.2f GiB, private %.2f GiB)\n",

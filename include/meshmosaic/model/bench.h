@@ -24,16 +24,23 @@ struct DecodeFigure {
   double tokens_per_s = 0.0;
   double bytes_per_token = 0.0;  // weights + KV cache + condition K/V read per token (average)
   double roofline_fraction = 0.0;
+  double cpu_share = 0.0;        // process CPU time / (wall time · threads) while timing
 };
 
 struct BenchResult {
   std::string isa;
   int n_threads = 1;
+  std::string omp_wait_policy;        // OMP_WAIT_POLICY as set in the environment, or "default"
+  double load_average_start = 0.0;    // 1-minute load average of the machine before and after
+  double load_average_end = 0.0;
+  double load_seconds = 0.0;          // open, validate and bind the model file (mmap, no copy)
+  int64_t rss_after_load_bytes = 0;   // resident set right after loading
   double encoder_seconds = 0.0;
   int n_points = 0;
   int prefill_tokens = 0;
   double prefill_seconds = 0.0;
   double prefill_tokens_per_s = 0.0;
+  double prefill_cpu_share = 0.0;  // process CPU time / (wall time · threads) during the prefill
   DecodeFigure short_ctx, mid_ctx, full_ctx;  // full_ctx.context == 0 when skipped
   double read_bandwidth = 0.0;   // bytes/s
   double weight_bytes_per_token = 0.0;
