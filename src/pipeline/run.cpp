@@ -19,21 +19,22 @@
 #include "meshmosaic/tokenizer/detokenizer.h"
 #include "meshmosaic/tokenizer/quantize.h"
 #include "meshmosaic/tokenizer/serializer.h"
+#include "patch_frame.h"
 
 namespace mm {
 
 namespace {
 
+using patch_frame::derive_seed;
+using patch_frame::extract_faces;
+using patch_frame::pack_points;
+using patch_frame::seed_global_points;
+using patch_frame::seed_local_points;
+using patch_frame::seed_sampling;
 using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-// Independent seed streams per purpose and patch.
-enum SeedStream : uint64_t { seed_global_points = 1, seed_local_points = 2, seed_sampling = 3 };
-uint64_t derive_seed(uint64_t seed, uint64_t stream, uint64_t patch, uint64_t attempt = 0) {
-  return mix64(mix64(mix64(seed ^ (stream << 56)) ^ patch) ^ (attempt * 0x9e3779b97f4a7c15ULL));
 }
 
 Status validate(const RunOptions& o) {
@@ -68,42 +69,6 @@ Status validate(const RunOptions& o) {
       return input_error(o.dump_dir + ": parent of the dump directory does not exist");
   }
   return {};
-}
-
-// Faces `face_ids` of `mesh` as their own mesh (vertices compacted, order kept), mapped by `t`.
-Mesh extract_faces(const Mesh& mesh, const std::vector<int32_t>& face_ids, const SimilarityTransform* t = nullptr) {
-  Mesh out;
-  std::vector<int32_t> remap(mesh.vertices.size(), -1);
-  out.faces.reserve(face_ids.size());
-  for (int32_t f : face_ids) {
-    Face face;
-    for (int c = 0; c < 3; ++c) {
-      int32_t& r = remap[mesh.faces[f][c]];
-      if (r < 0) {
-        r = static_cast<int32_t>(out.vertices.size());
-        const Vec3& v = mesh.vertices[mesh.faces[f][c]];
-        out.vertices.push_back(t ? t->apply(v) : v);
-      }
-      face[c] = r;
-    }
-    out.faces.push_back(face);
-  }
-  return out;
-}
-
-// DeepMesh's conditioning convention (spec B.1): columns permuted to (z, x, y) and the values
-// rounded to float16, for points and normals alike.
-std::vector<float> pack_points(const SurfaceSamples& samples, const SimilarityTransform& t) {
-  std::vector<float> packed(samples.points.size() * 6);  // (n_points, 6)
-  const int order[3] = {2, 0, 1};
-  for (size_t i = 0; i < samples.points.size(); ++i) {
-    const Vec3 p = t.apply(samples.points[i]);
-    for (int a = 0; a < 3; ++a) {
-      packed[6 * i + a] = static_cast<float>(static_cast<_Float16>(p[order[a]]));
-      packed[6 * i + 3 + a] = static_cast<float>(static_cast<_Float16>(samples.normals[i][order[a]]));
-    }
-  }
-  return packed;
 }
 
 Rgb patch_color(int32_t patch) {
@@ -304,33 +269,24 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     BoundaryOptions boundary_options;
     boundary_options.max_faces = generator->max_boundary_faces();
     boundary_options.margin = margin;
-    const std::vector<int32_t> boundary = select_boundary_faces(assembled, mesh, patch.faces, boundary_options);
-    pr.boundary_faces = boundary.size();
-    BoundingBox box = bounding_box(mesh, patch.faces);
-    if (!boundary.empty()) {
-      const BoundingBox b = bounding_box(assembled, boundary);
-      box.min = box.min.cwiseMin(b.min);
-      box.max = box.max.cwiseMax(b.max);
-    }
-    const SimilarityTransform to_local = normalization_transform(box, 0.95);
-    const Mesh patch_local = extract_faces(mesh, patch.faces, &to_local);
+    const patch_frame::PatchFrame frame = patch_frame::prepare_patch_frame(assembled, mesh, patch.faces, boundary_options);
+    pr.boundary_faces = frame.boundary.size();
+    const SimilarityTransform& to_local = frame.to_local;
     PatchRequest request;
-    request.patch_local = &patch_local;
+    request.patch_local = &frame.patch_local;
     request.temperature = o.temperature;
     request.grammar = o.grammar;
     request.max_tokens = o.max_patch_tokens;
     request.interrupt = o.interrupt;
+    request.boundary_tokens = frame.boundary_tokens;
     Vec3 displacement = Vec3::Zero();
-    if (!boundary.empty()) {
-      const Mesh boundary_local = extract_faces(assembled, boundary, &to_local);
-      auto tokens = tokenize(boundary_local, TokenizeMode::in_frame);
-      if (tokens.ok()) request.boundary_tokens = std::move(tokens->serialization.tokens);
+    if (!frame.boundary.empty()) {
       // Glue: how far the boundary moves when seen on this patch's grid, on average.
-      for (const Vec3& v : boundary_local.vertices) {
+      for (const Vec3& v : frame.boundary_local.vertices) {
         const Vec3 quantized = undiscretize(discretize(v));
         displacement += to_local.invert(v) - to_local.invert(quantized);
       }
-      displacement /= static_cast<double>(boundary_local.vertices.size());
+      displacement /= static_cast<double>(frame.boundary_local.vertices.size());
     }
     if (n_points > 0) {
       MM_ASSIGN_OR_RETURN(const SurfaceSamples local,

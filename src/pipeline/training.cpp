@@ -1,0 +1,207 @@
+#include "meshmosaic/pipeline/training.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "meshmosaic/core/random.h"
+#include "meshmosaic/mesh/io.h"
+#include "meshmosaic/pipeline/order.h"
+#include "meshmosaic/pipeline/segment.h"
+#include "patch_frame.h"
+
+namespace mm {
+
+namespace {
+
+using patch_frame::derive_seed;
+
+Status validate(const TrainingOptions& o) {
+  if (o.patch_faces < 1 || o.patch_faces > 1000000) return usage_error("--patch-faces must be in [1, 1000000]");
+  if (o.n_points < 0 || o.n_points > kMaxTrainsetPoints)
+    return usage_error("--points must be in [0, " + std::to_string(kMaxTrainsetPoints) + "]");
+  if (o.max_boundary_faces < 0) return usage_error("max boundary faces must be >= 0");
+  if (!(o.boundary_margin >= 0) || !std::isfinite(o.boundary_margin))
+    return usage_error("--boundary-margin must be a non-negative number");
+  if (o.up_axis < 0 || o.up_axis > 2) return usage_error("--up must be x, y or z");
+  return {};
+}
+
+// Little-endian writer that tracks the size and refuses to pass the file bound.
+static_assert(std::endian::native == std::endian::little, "the training file is written little-endian");
+class Writer {
+ public:
+  explicit Writer(std::ofstream& out) : out_(out) {}
+  template <class T>
+  void put(const T& v) { bytes(&v, sizeof(T)); }
+  template <class T>
+  void put_array(const std::vector<T>& v) { bytes(v.data(), v.size() * sizeof(T)); }
+  void bytes(const void* p, size_t n) {
+    out_.write(static_cast<const char*>(p), static_cast<std::streamsize>(n));
+    size_ += n;
+  }
+  uint64_t size() const { return size_; }
+
+ private:
+  std::ofstream& out_;
+  uint64_t size_ = 0;
+};
+
+constexpr char kMagic[8] = {'M', 'M', 'T', 'R', 'A', 'I', 'N', '\0'};
+constexpr uint32_t kVersion = 1;
+constexpr uint32_t kPointFeats = 6;
+constexpr std::streamoff kSampleCountOffset = 24;
+
+}  // namespace
+
+int default_training_patch_faces(int window) {
+  return std::max(1, static_cast<int>(std::lround(2000.0 * window / 9000.0)));
+}
+
+Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const TrainingOptions& o) {
+  MM_RETURN_IF_ERROR(validate(o));
+  // The same load path as run_meshmosaic: cleaned, then the shape frame.
+  clean_mesh(mesh);
+  if (mesh.faces.empty()) return input_error("no faces left after removing degenerate faces");
+  apply_transform(mesh, normalization_transform(bounding_box(mesh), 0.95));
+
+  SegmentOptions segment_options;
+  segment_options.mode = SegmentMode::random;
+  segment_options.patch_faces = o.patch_faces;
+  segment_options.seed = seed;
+  MM_ASSIGN_OR_RETURN(Segmentation segmentation, segment_mesh(mesh, segment_options));
+  const std::vector<PatchInfo> patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches);
+
+  TrainingDraw draw;
+  draw.order = bfs_patch_order(patches, o.up_axis);
+  draw.labels = std::move(segmentation.labels);
+
+  SurfaceSamples global_samples;
+  if (o.n_points > 0) {
+    MM_ASSIGN_OR_RETURN(global_samples,
+                        sample_surface(mesh, o.n_points, derive_seed(seed, patch_frame::seed_global_points, 0)));
+  }
+  BoundaryOptions boundary_options;
+  boundary_options.max_faces = o.max_boundary_faces;
+  boundary_options.margin = o.boundary_margin * bounding_box(mesh).diagonal();
+
+  // Ground truth stands in for generated faces: the input faces of the patches before this one,
+  // in the shape frame, as one mesh; earlier_faces maps its faces back to the input's.
+  std::vector<int32_t> earlier_faces;
+  for (size_t step = 0; step < draw.order.size(); ++step) {
+    const int32_t id = draw.order[step];
+    const PatchInfo& patch = patches[id];
+    const Mesh earlier = patch_frame::extract_faces(mesh, earlier_faces);
+    const patch_frame::PatchFrame frame = patch_frame::prepare_patch_frame(earlier, mesh, patch.faces, boundary_options);
+
+    TrainingPatch tp;
+    tp.patch_id = id;
+    tp.order_index = static_cast<int32_t>(step);
+    tp.input_faces = patch.faces;
+    tp.boundary_faces.reserve(frame.boundary.size());
+    for (int32_t f : frame.boundary) tp.boundary_faces.push_back(earlier_faces[f]);
+    tp.to_local = frame.to_local;
+    tp.boundary_tokens = frame.boundary_tokens;
+    // Exactly the oracle's tokens: what a perfect model would generate for this patch.
+    MM_ASSIGN_OR_RETURN(Tokenization target, tokenize(frame.patch_local, TokenizeMode::in_frame));
+    tp.target_tokens = std::move(target.serialization.tokens);
+    if (o.n_points > 0) {
+      MM_ASSIGN_OR_RETURN(const SurfaceSamples local,
+                          sample_surface(mesh, o.n_points, derive_seed(seed, patch_frame::seed_local_points, id), &patch.faces));
+      tp.local_points = patch_frame::pack_points(local, frame.to_local);
+      tp.global_points =
+          patch_frame::pack_points(global_samples, o.global_in_patch_frame ? frame.to_local : SimilarityTransform{});
+    }
+    draw.patches.push_back(std::move(tp));
+    earlier_faces.insert(earlier_faces.end(), patch.faces.begin(), patch.faces.end());
+  }
+  draw.mesh = std::move(mesh);
+  return draw;
+}
+
+Result<TrainsetSummary> write_trainset(const TrainsetOptions& o) {
+  if (o.inputs.empty()) return usage_error("at least one input mesh is required");
+  if (o.inputs.size() > static_cast<size_t>(kMaxTrainsetInputs))
+    return usage_error("at most " + std::to_string(kMaxTrainsetInputs) + " input meshes");
+  if (o.draws < 1 || o.draws > kMaxTrainsetDraws)
+    return usage_error("--draws must be in [1, " + std::to_string(kMaxTrainsetDraws) + "]");
+  if (o.out.empty()) return usage_error("--out FILE is required");
+  MM_RETURN_IF_ERROR(validate(o.training));
+  {
+    std::error_code ec;
+    std::filesystem::path dir = std::filesystem::path(o.out).parent_path();
+    if (dir.empty()) dir = ".";
+    if (!std::filesystem::is_directory(dir, ec)) return input_error(o.out + ": output directory does not exist");
+  }
+
+  std::vector<Mesh> meshes;
+  for (const std::string& path : o.inputs) {
+    MM_ASSIGN_OR_RETURN(Mesh m, read_mesh(path));
+    meshes.push_back(std::move(m));
+  }
+
+  const std::string tmp = o.out + ".tmp";
+  std::ofstream file(tmp, std::ios::binary | std::ios::trunc);
+  if (!file) return internal_error(o.out + ": cannot open for writing");
+  auto fail = [&](Status s) {
+    file.close();
+    std::remove(tmp.c_str());
+    return s;
+  };
+  Writer w(file);
+  TrainsetSummary summary;
+  w.bytes(kMagic, sizeof(kMagic));
+  w.put(kVersion);
+  w.put(static_cast<uint32_t>(o.training.n_points));
+  w.put(kPointFeats);
+  w.put(static_cast<uint32_t>(o.inputs.size()));
+  w.put(uint64_t{0});  // sample count, patched at the end (offset 24)
+  for (const std::string& path : o.inputs) {
+    const std::string name = std::filesystem::path(path).filename().string();
+    w.put(static_cast<uint32_t>(name.size()));
+    w.bytes(name.data(), name.size());
+  }
+  for (size_t i = 0; i < meshes.size(); ++i) {
+    for (int d = 0; d < o.draws; ++d) {
+      const uint64_t seed = mix64(mix64(o.seed ^ 0x747261696e736574ULL) ^ ((static_cast<uint64_t>(i) << 32) | static_cast<uint32_t>(d)));
+      auto draw = make_training_draw(meshes[i], seed, o.training);
+      if (!draw.ok()) return fail(Status(draw.status().code(), o.inputs[i] + ": " + draw.status().message()));
+      for (const TrainingPatch& p : draw->patches) {
+        const uint64_t sample_bytes = 10 * 4 + 4 * 8 + 4 * (p.boundary_tokens.size() + p.target_tokens.size()) +
+                                      4 * (p.local_points.size() + p.global_points.size());
+        if (w.size() + sample_bytes > kMaxTrainsetBytes)
+          return fail(usage_error(o.out + ": the training file would exceed 16 GiB; use fewer draws or points"));
+        w.put(static_cast<uint32_t>(i));
+        w.put(static_cast<uint32_t>(d));
+        w.put(static_cast<uint32_t>(p.patch_id));
+        w.put(static_cast<uint32_t>(p.order_index));
+        w.put(static_cast<uint32_t>(draw->order.size()));
+        w.put(static_cast<uint32_t>(p.input_faces.size()));
+        w.put(static_cast<uint32_t>(p.boundary_faces.size()));
+        w.put(static_cast<uint32_t>(p.boundary_tokens.size()));
+        w.put(static_cast<uint32_t>(p.target_tokens.size()));
+        w.put(uint32_t{0});  // reserved
+        for (int a = 0; a < 3; ++a) w.put(p.to_local.center[a]);
+        w.put(p.to_local.scale);
+        w.put_array(p.boundary_tokens);
+        w.put_array(p.target_tokens);
+        w.put_array(p.local_points);
+        w.put_array(p.global_points);
+        ++summary.samples;
+        summary.tokens += p.target_tokens.size();
+      }
+    }
+  }
+  file.seekp(kSampleCountOffset);
+  file.write(reinterpret_cast<const char*>(&summary.samples), sizeof(summary.samples));
+  file.close();
+  if (!file) return fail(internal_error(o.out + ": write failed"));
+  if (std::rename(tmp.c_str(), o.out.c_str()) != 0) return fail(internal_error(o.out + ": cannot rename temporary file"));
+  summary.bytes = w.size();
+  return summary;
+}
+
+}  // namespace mm
