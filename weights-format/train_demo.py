@@ -348,7 +348,7 @@ def train(args):
 
     params = [p for p in model.parameters()]
     opt = torch.optim.AdamW(params, lr=args.lr, betas=(0.9, 0.95), weight_decay=0.01)
-    t0 = time.time()
+    t0, cpu0 = time.time(), time.process_time()  # wall and CPU time: the machine may be shared
     step, chunk_id, pool = 0, 0, []
     deadline = t0 + 60 * args.minutes if args.minutes > 0 else None
     running = None
@@ -381,8 +381,8 @@ def train(args):
         per_token = total / max(count, 1)
         running = per_token if running is None else 0.95 * running + 0.05 * per_token
         if step % args.log_every == 0 or step == 1:
-            say("step %d  t %.0fs  loss %.4f  ema %.4f  tokens %d  lr %.2e" %
-                (step, time.time() - t0, per_token, running, count, lr))
+            say("step %d  t %.0fs  cpu %.0fs  loss %.4f  ema %.4f  tokens %d  lr %.2e" %
+                (step, time.time() - t0, time.process_time() - cpu0, per_token, running, count, lr))
         if step % args.eval_every == 0:
             say("eval step %d  t %.0fs  train-shapes %.4f  held-out %.4f" %
                 (step, time.time() - t0, evaluate(model, eval_train, random.Random(1)),
