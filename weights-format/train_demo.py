@@ -22,7 +22,7 @@ Training samples come from `meshmosaic-trainset` (the C++ pipeline's own per-pat
 regenerated every chunk with a new seed, so segmentations and point clouds are fresh.
 
     /usr/bin/python3 weights-format/train_demo.py --out /work/demo-train/demo.mmw \\
-        --build-dir build/release --minutes 60 --seed 1
+        --build-dir build/release --window 756 --minutes 36 --seed 1
 
 The result is written through mmw.write_mmw with convert_deepmesh.relayout_rule, the path
 the DeepMesh converter uses, so the engine loads it unchanged.
