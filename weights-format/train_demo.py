@@ -21,7 +21,7 @@ with the RoPE offset of that start, as the engine's sliding window sees them.
 Training samples come from `meshmosaic-trainset` (the C++ pipeline's own per-patch preparation),
 regenerated every chunk with a new seed, so segmentations and point clouds are fresh.
 
-    /usr/bin/python3 weights-format/train_demo.py --out /work/demo-train/demo.mmw \\
+    /usr/bin/python3 weights-format/train_demo.py --out out/demo.mmw \\
         --build-dir build/release --window 756 --minutes 36 --seed 1
 
 The result is written through mmw.write_mmw with convert_deepmesh.relayout_rule, the path

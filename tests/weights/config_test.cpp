@@ -66,10 +66,10 @@ TEST(ConfigPresets, TinyIsSmall) {
   EXPECT_LT(parameter_count(s), 10000000);
 }
 
-// The key set of DeepMesh's checkpoint, from the spec file shipped beside the project.
+// The key set of DeepMesh's checkpoint (tests/data/deepmesh-state-dict-keys.txt: name and shape per line).
 std::map<std::string, std::vector<int64_t>> deepmesh_keys() {
   std::map<std::string, std::vector<int64_t>> keys;
-  std::ifstream in(std::string(MESHMOSAIC_SOURCE_DIR) + "/../shared/spec/deepmesh-state-dict-keys.txt");
+  std::ifstream in(std::string(MESHMOSAIC_SOURCE_DIR) + "/tests/data/deepmesh-state-dict-keys.txt");
   std::string line;
   while (std::getline(in, line)) {
     const size_t space = line.find(' ');
@@ -98,7 +98,7 @@ bool is_unused_michelangelo(const std::string& key) {
 
 TEST(ConfigTensors, DeepMeshKeysMatchCheckpointList) {
   auto keys = deepmesh_keys();
-  if (keys.empty()) GTEST_SKIP() << "../shared/spec/deepmesh-state-dict-keys.txt not found";
+  ASSERT_FALSE(keys.empty()) << "tests/data/deepmesh-state-dict-keys.txt is missing";
   ASSERT_EQ(keys.size(), 558u);
   std::map<std::string, std::vector<int64_t>> used;
   for (const auto& [k, shape] : keys) {

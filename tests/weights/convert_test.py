@@ -28,7 +28,7 @@ import mmw  # noqa: E402
 
 TOOL = os.path.join(BUILD, "meshmosaic-weights")
 CONVERTER = os.path.join(SRC, "weights-format", "convert_deepmesh.py")
-KEYS_FILE = os.path.join(SRC, "..", "shared", "spec", "deepmesh-state-dict-keys.txt")
+KEYS_FILE = os.path.join(SRC, "tests", "data", "deepmesh-state-dict-keys.txt")
 SM = "conditioner.point_encoder.model.shape_model"
 
 FAILURES = []
