@@ -89,7 +89,7 @@ class DemoModel(nn.Module):
     """All tensors of mmw.expected_tensors(cfg) in checkpoint layouts (what reference_model.py
     computes with); the extensions as torch modules under their file names."""
 
-    def __init__(self, cfg, seed):
+    def __init__(self, cfg, seed, zero_extensions=True):
         super().__init__()
         self.cfg_dict = cfg
         self.cfg = rm.Config(cfg)
@@ -118,8 +118,9 @@ class DemoModel(nn.Module):
         if x["global_condition"]:
             self.global_condition = nn.Module()
             self.global_condition.proj = nn.Linear(C, C)
-            nn.init.zeros_(self.global_condition.proj.weight)
-            nn.init.zeros_(self.global_condition.proj.bias)
+            if zero_extensions:
+                nn.init.zeros_(self.global_condition.proj.weight)
+                nn.init.zeros_(self.global_condition.proj.bias)
         self.boundary_gru = None
         if x["boundary_gru"]:
             H = x["gru_hidden"]
@@ -127,8 +128,9 @@ class DemoModel(nn.Module):
             self.boundary_gru = nn.Module()
             self.boundary_gru.gru = nn.GRU(C, H, num_layers=1)
             self.boundary_gru.proj = nn.Linear(H, C)
-            nn.init.zeros_(self.boundary_gru.proj.weight)
-            nn.init.zeros_(self.boundary_gru.proj.bias)
+            if zero_extensions:
+                nn.init.zeros_(self.boundary_gru.proj.weight)
+                nn.init.zeros_(self.boundary_gru.proj.bias)
 
     def sd(self):
         return {n: self.params[i] for n, i in self.index.items()}
@@ -279,23 +281,40 @@ def check_with_engine(weights_tool, path):
 
 def engine_parity(model, sample, probe_tool, model_path, n_tokens=64):
     """Max |logit difference| between this trainer's forward and the C++ engine's incremental
-    decoding (meshmosaic-probe) on one sample: [BOS] + the first patch tokens, local condition
-    only, so only for models without the global and GRU extensions."""
-    tokens = torch.tensor([BOS] + sample["target"][: n_tokens - 1].tolist(), dtype=torch.int64)
+    decoding (meshmosaic-probe) on one sample: its whole context (local, and global and the GRU
+    token when on) and prompt (the boundary prefix when on, then BOS), then the first patch
+    tokens, as many as fit one window (no slide: the trainer's forward is a single window)."""
+    window = model.cfg_dict["decoder"]["window"]
+    prefix = []
+    if model.cfg_dict["extensions"]["boundary_prefix"] and sample["boundary"].numel():
+        b = sample["boundary"]
+        prefix = b[prefix_cut(b, window):].tolist()
+    n = max(1, min(n_tokens, window - len(prefix)))
+    tokens = [BOS] + sample["target"][: n - 1].tolist()
     with tempfile.TemporaryDirectory() as tmp:
-        pts, tok, out = (os.path.join(tmp, n) for n in ("points.txt", "tokens.txt", "logits.f32"))
-        np.savetxt(pts, sample["local"].numpy(), fmt="%.9g")
-        with open(tok, "w") as f:
+        path = lambda name: os.path.join(tmp, name)
+        np.savetxt(path("points.txt"), sample["local"].numpy(), fmt="%.9g")
+        np.savetxt(path("global.txt"), sample["global"].numpy(), fmt="%.9g")
+        with open(path("tokens.txt"), "w") as f:
             f.write(" ".join(str(int(t)) for t in tokens) + "\n")
-        r = subprocess.run([probe_tool, "--model", model_path, "--points", pts, "--tokens", tok, "--logits", out],
-                           capture_output=True, text=True)
+        with open(path("boundary.txt"), "w") as f:
+            f.write(" ".join(str(int(t)) for t in sample["boundary"].tolist()) + "\n")
+        cmd = [probe_tool, "--model", model_path, "--points", path("points.txt"), "--tokens", path("tokens.txt"),
+               "--logits", path("logits.f32")]
+        if model.global_condition is not None:
+            cmd += ["--global-points", path("global.txt")]
+        if model.boundary_gru is not None or prefix:
+            cmd += ["--boundary-tokens", path("boundary.txt")]
+        r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise SystemExit("%s: error: meshmosaic-probe: %s" % (TOOL, r.stderr.strip()))
-        engine = np.fromfile(out, dtype="<f4").reshape(len(tokens), -1)
+        engine = np.fromfile(path("logits.f32"), dtype="<f4").reshape(len(tokens), -1)
     with torch.no_grad():
         sd = model.sd()
-        ours = model.logits(sd, tokens, model.condition(sd, sample["local"]), 0).numpy()
-    return float(np.abs(engine - ours).max()), float(np.abs(ours).max())
+        cond = model.context(sd, sample["local"], sample["global"], sample["boundary"])
+        seq = torch.tensor(prefix + tokens, dtype=torch.int64)
+        ours = model.logits(sd, seq, cond, 0)[len(prefix):].numpy()
+    return float(np.abs(engine - ours).max()), float(np.abs(ours).max()), len(tokens)
 
 
 def evaluate(model, samples, rng):
@@ -327,7 +346,7 @@ def train(args):
             log.flush()
 
     cfg = demo_config(args)
-    model = DemoModel(cfg, args.seed)
+    model = DemoModel(cfg, args.seed, zero_extensions=not args.random_extensions)
     n_params = sum(int(np.prod(s)) for _, s, _ in mmw.expected_tensors(cfg))
     provenance = {"trainer": TOOL, "seed": args.seed, "shapes": [os.path.basename(s) for s in args.shapes],
                   "extensions": args.extensions}
@@ -397,9 +416,11 @@ def train(args):
                                       eval_loss_heldout=round(final_held, 4)), dtype=args.dtype)
     check_with_engine(weights_tool, args.out)
     say("%s: wrote %s (%s)" % (TOOL, args.out, args.dtype))
-    if model.global_condition is None and model.boundary_gru is None:
-        diff, scale = engine_parity(model, eval_train[0], os.path.join(build, "meshmosaic-probe"), args.out)
-        say("engine parity: max |logit difference| %.3g (logits up to %.3g) over 64 tokens" % (diff, scale))
+    # A sample with a boundary, so that the global, GRU and prefix paths are all compared.
+    sample = next((x for x in eval_train if x["boundary"].numel()), eval_train[0])
+    diff, scale, n = engine_parity(model, sample, os.path.join(build, "meshmosaic-probe"), args.out)
+    say("engine parity: max |logit difference| %.3g (logits up to %.3g) over %d tokens, %d boundary tokens" %
+        (diff, scale, n, sample["boundary"].numel()))
 
 
 def parse_args(argv):
@@ -428,6 +449,9 @@ def parse_args(argv):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--dtype", default="f32", choices=["f32", "f16", "bf16"])
+    p.add_argument("--random-extensions", action="store_true",
+                   help="keep PyTorch's random init of the extension output projections (not zero), so "
+                        "that the engine parity check at the end exercises them")
     p.add_argument("--log", default="", help="append the log here too")
     p.add_argument("--log-every", type=int, default=10)
     p.add_argument("--eval-every", type=int, default=100)
