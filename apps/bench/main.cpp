@@ -3,6 +3,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 
+#include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/bench.h"
@@ -26,15 +27,7 @@ int main(int argc, char** argv) {
   app.add_flag("--no-full-window", no_full, "skip the full-window decoding figure (it needs a window-long prefill)");
   app.add_option("--isa", isa, "force the kernels' instruction set: avx512 | avx2 | portable");
   app.add_flag("--json", json, "print one JSON object instead of the table");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    return mm::report_error(kTool, mm::usage_error(std::string(e.what()) + " (see --help)"));
-  }
+  if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   if (!isa.empty()) {
     if (isa == "avx512") {
       mm::kernels::set_isa(mm::kernels::Isa::avx512);

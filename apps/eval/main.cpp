@@ -7,6 +7,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/eval/evaluate.h"
 
@@ -35,17 +36,7 @@ int main(int argc, char** argv) {
   auto* json_flag = app.add_flag("--json", as_json, "print JSON instead of a table");
   app.add_flag("--csv", as_csv, "print a CSV header line and a value line")->excludes(json_flag);
   app.set_version_flag("--version", std::string(kTool) + " " + mm::version_string());
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    return mm::report_error(kTool, mm::usage_error(std::string(e.what()) + " (see --help)"));
-  }
+  if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
 
   mm::EvalOptions options;
   options.samples = samples;

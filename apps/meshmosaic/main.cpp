@@ -6,6 +6,7 @@
 #include <csignal>
 #include <cstdio>
 
+#include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/pipeline/model_generator.h"
 #include "meshmosaic/pipeline/run.h"
@@ -47,19 +48,10 @@ int main(int argc, char** argv) {
   app.add_flag("--color-patches", o.color_patches, "colour faces by patch (PLY output)");
   app.add_flag("--quiet,-q", o.quiet, "print nothing but errors");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    return mm::report_error(tool, mm::usage_error(std::string(e.what()) + " (see --help)"));
-  }
-  if (up == "x") o.up_axis = 0;
-  else if (up == "y") o.up_axis = 1;
-  else if (up == "z") o.up_axis = 2;
-  else return mm::report_error(tool, mm::usage_error("--up must be x, y or z, not '" + up + "'"));
+  if (const auto exit_code = mm::parse_command_line(app, argc, argv, tool)) return *exit_code;
+  const mm::Result<int> up_axis = mm::parse_up_axis(up);
+  if (!up_axis.ok()) return mm::report_error(tool, up_axis.status());
+  o.up_axis = *up_axis;
   o.progress_tty = ::isatty(STDERR_FILENO);
   o.interrupt = &g_interrupted;
   std::signal(SIGINT, on_sigint);

@@ -2,6 +2,7 @@
 // Argument parsing only; the work is run_probe (src/model/probe.cpp).
 #include <CLI/CLI.hpp>
 
+#include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/model/probe.h"
 
@@ -26,15 +27,7 @@ int main(int argc, char** argv) {
   app.add_option("--cond", o.cond_path, "output: the cross-attention context (context_tokens, n_embd) float32");
   app.add_option("--latents", o.latents_path, "output: the encoder output (n_latents + 1, width) float32");
   app.add_option("--threads", o.n_threads, "threads (default 1)")->check(CLI::Range(1, 1024));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    return mm::report_error(kTool, mm::usage_error(std::string(e.what()) + " (see --help)"));
-  }
+  if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   const mm::Status s = mm::run_probe(o);
   if (!s.ok()) return mm::report_error(kTool, s);
   return 0;

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/tokenizer/tool.h"
 
@@ -27,15 +28,7 @@ int main(int argc, char** argv) {
                "with --decode: write the triangle soup (no merge, no duplicate removal, no orientation fix)");
   app.add_flag("--stats", options.stats, "print JSON statistics instead of the token ids");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    return mm::report_error(tool, mm::usage_error(std::string(e.what()) + " (see --help)"));
-  }
+  if (const auto exit_code = mm::parse_command_line(app, argc, argv, tool)) return *exit_code;
   if (decode.size() == 2) {
     options.decode_tokens = decode[0];
     options.decode_mesh = decode[1];

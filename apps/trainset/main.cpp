@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/pipeline/training.h"
 
@@ -34,19 +35,10 @@ int main(int argc, char** argv) {
                "global cloud in the local frame (models with global_frame: patch)");
   app.add_flag("--quiet,-q", quiet, "print nothing but errors");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    return mm::report_error(tool, mm::usage_error(std::string(e.what()) + " (see --help)"));
-  }
-  if (up == "x") o.training.up_axis = 0;
-  else if (up == "y") o.training.up_axis = 1;
-  else if (up == "z") o.training.up_axis = 2;
-  else return mm::report_error(tool, mm::usage_error("--up must be x, y or z"));
+  if (const auto exit_code = mm::parse_command_line(app, argc, argv, tool)) return *exit_code;
+  const mm::Result<int> up_axis = mm::parse_up_axis(up);
+  if (!up_axis.ok()) return mm::report_error(tool, up_axis.status());
+  o.training.up_axis = *up_axis;
   const auto summary = mm::write_trainset(o);
   if (!summary.ok()) return mm::report_error(tool, summary.status());
   if (!quiet)

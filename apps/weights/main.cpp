@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
+#include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/weights/tools.h"
 #include "meshmosaic/weights/weights.h"
@@ -131,17 +132,7 @@ int main(int argc, char** argv) {
   verify->add_option("file", verify_path, ".mmw file")->required();
   verify->add_flag("--quiet,-q", verify_quiet, "print nothing but errors");
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    return mm::report_error(kTool, mm::usage_error(std::string(e.what()) + " (see --help)"));
-  }
+  if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   if (random->parsed()) return run_random(ra);
   if (info->parsed()) return run_info(info_path, info_json);
   if (dump->parsed()) return run_dump(dump_path, dump_out);
