@@ -52,6 +52,11 @@ foreach(app_dir ${MM_APP_DIRS})
   endif()
 endforeach()
 
+# The built-in demo model (docs/demo-model.md): `meshmosaic` without --model finds it here.
+if(EXISTS ${CMAKE_SOURCE_DIR}/models/demo.mmw)
+  install(FILES models/demo.mmw DESTINATION share/meshmosaic)
+endif()
+
 # ---- tests: tests/<module>/*_test.cpp -> test_<module>, tests/<module>/*_test.py via python --------
 if(MESHMOSAIC_TESTS)
   enable_testing()

@@ -369,8 +369,31 @@ def train(args):
     opt = torch.optim.AdamW(params, lr=args.lr, betas=(0.9, 0.95), weight_decay=0.01)
     t0, cpu0 = time.time(), time.process_time()  # wall and CPU time: the machine may be shared
     step, chunk_id, pool = 0, 0, []
-    deadline = t0 + 60 * args.minutes if args.minutes > 0 else None
     running = None
+    if args.resume:
+        state = torch.load(args.state, weights_only=False)
+        if state["args"] != resumable_args(args):
+            raise SystemExit("%s: error: %s: saved with other options (%s)" % (TOOL, args.state, state["args"]))
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        step, chunk_id, pool, running = state["step"], state["chunk_id"], state["pool"], state["running"]
+        rng.setstate(state["rng"])
+        torch.set_rng_state(state["torch_rng"])
+        t0, cpu0 = t0 - state["wall"], cpu0 - state["cpu"]
+        write_model(model, args.out, dict(provenance, steps=step))
+        say("resumed from %s at step %d" % (args.state, step))
+
+    def save_state():
+        if not args.state:
+            return
+        state = {"args": resumable_args(args), "model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+                 "chunk_id": chunk_id, "pool": pool, "running": running, "rng": rng.getstate(),
+                 "torch_rng": torch.get_rng_state(), "wall": time.time() - t0, "cpu": time.process_time() - cpu0}
+        torch.save(state, args.state + ".tmp")
+        os.replace(args.state + ".tmp", args.state)
+
+    deadline = t0 + 60 * args.minutes if args.minutes > 0 else None
+    pause_at = time.time() + 60 * args.pause_after if args.pause_after > 0 else None
     while step < args.steps and (deadline is None or time.time() < deadline):
         if not pool:
             pool = make_samples(trainset_tool, shapes, args.draws, args.seed * 1000 + chunk_id, args.points,
@@ -408,12 +431,19 @@ def train(args):
                  evaluate(model, eval_held, random.Random(1))))
         if step % args.save_every == 0:
             write_model(model, args.out, dict(provenance, steps=step))
+            save_state()
+        if pause_at is not None and time.time() >= pause_at and step < args.steps:
+            write_model(model, args.out, dict(provenance, steps=step))
+            save_state()
+            say("paused at step %d; continue with the same command and --resume" % step)
+            return
     final_train = evaluate(model, eval_train, random.Random(1))
     final_held = evaluate(model, eval_held, random.Random(1))
     say("final step %d  t %.0fs  ema %.4f  eval train-shapes %.4f  held-out %.4f" %
         (step, time.time() - t0, running if running is not None else float("nan"), final_train, final_held))
     write_model(model, args.out, dict(provenance, steps=step, eval_loss_train=round(final_train, 4),
                                       eval_loss_heldout=round(final_held, 4)), dtype=args.dtype)
+    save_state()
     check_with_engine(weights_tool, args.out)
     say("%s: wrote %s (%s)" % (TOOL, args.out, args.dtype))
     # A sample with a boundary, so that the global, GRU and prefix paths are all compared.
@@ -421,6 +451,14 @@ def train(args):
     diff, scale, n = engine_parity(model, sample, os.path.join(build, "meshmosaic-probe"), args.out)
     say("engine parity: max |logit difference| %.3g (logits up to %.3g) over %d tokens, %d boundary tokens" %
         (diff, scale, n, sample["boundary"].numel()))
+
+
+def resumable_args(args):
+    """The options a resumed run must share with the run that saved the state (everything that
+    shapes the model, the data or the schedule; not the step budget, logs or output paths)."""
+    skip = {"out", "build_dir", "threads", "dtype", "log", "log_every", "eval_every", "save_every", "state", "resume",
+            "pause_after"}
+    return {k: v for k, v in sorted(vars(args).items()) if k not in skip}
 
 
 def parse_args(argv):
@@ -457,7 +495,13 @@ def parse_args(argv):
     p.add_argument("--eval-every", type=int, default=100)
     p.add_argument("--eval-samples", type=int, default=16)
     p.add_argument("--save-every", type=int, default=200)
+    p.add_argument("--state", default="", help="training state (model, optimizer, data, RNGs) saved here with the model")
+    p.add_argument("--resume", action="store_true", help="continue from --state: the same run as without a break")
+    p.add_argument("--pause-after", type=float, default=0,
+                   help="save the state and stop after this many minutes of this process (schedule unchanged)")
     args = p.parse_args(argv)
+    if (args.resume or args.pause_after > 0) and not args.state:
+        p.error("--resume and --pause-after need --state FILE")
     if args.patch_faces <= 0:
         args.patch_faces = max(1, round(2000 * args.window / 9000))
     if args.width % args.head_size or args.encoder_width % 32 or args.window % 18:

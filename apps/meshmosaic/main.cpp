@@ -8,6 +8,7 @@
 
 #include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
+#include "meshmosaic/pipeline/default_model.h"
 #include "meshmosaic/pipeline/model_generator.h"
 #include "meshmosaic/pipeline/run.h"
 
@@ -26,10 +27,11 @@ int main(int argc, char** argv) {
   CLI::App app{"meshmosaic: turn a reference shape into an artist mesh (MeshMosaic, local-to-global)"};
   app.add_option("input", o.input_path, "input mesh (.obj .ply .off .stl .drc)")->required();
   app.add_option("output", o.output_path, "output mesh, format from the extension")->required();
-  app.add_option("--model", o.model_path, "model file (.mmw)");
+  app.add_option("--model", o.model_path, "model file (.mmw); default: $MESHMOSAIC_MODEL, else the built-in demo model");
   app.add_flag("--oracle", o.oracle, "self-test: each patch's tokens come from the tokenizer, not the network");
   app.add_option("--segment", o.segment, "auto | random | components | none | labels:FILE")->capture_default_str();
-  app.add_option("--patch-faces", o.patch_faces, "maximum input faces per patch (auto), mean size (random)")
+  app.add_option("--patch-faces", o.patch_faces, "maximum input faces per patch (auto), mean size (random); 0 = scaled to the model's window "
+                 "(2000 for DeepMesh)")
       ->capture_default_str();
   app.add_option("--up", up, "up axis for the patch order: x, y or z")->capture_default_str();
   app.add_option("--boundary-margin", o.boundary_margin,
@@ -52,6 +54,12 @@ int main(int argc, char** argv) {
   const mm::Result<int> up_axis = mm::parse_up_axis(up);
   if (!up_axis.ok()) return mm::report_error(tool, up_axis.status());
   o.up_axis = *up_axis;
+  if (o.model_path.empty() && !o.oracle) {
+    if (const auto found = mm::find_default_model()) {
+      o.model_path = found->path;
+      if (!o.quiet && !found->notice.empty()) std::fprintf(stderr, "%s: %s\n", tool, found->notice.c_str());
+    }
+  }
   o.progress_tty = ::isatty(STDERR_FILENO);
   o.interrupt = &g_interrupted;
   std::signal(SIGINT, on_sigint);

@@ -11,16 +11,16 @@ Result<const float*> MmwTensorSource::f32(const std::string& name, const std::ve
     return model_error(weights_.path() + ": tensor '" + name + "' has shape " + t->shape_string() + ", expected " +
                        want + "]");
   }
-  if (t->f32() == nullptr) {
-    return model_error(weights_.path() + ": tensor '" + name + "' is " + dtype_name(t->dtype) +
-                       "; this engine runs f32 weights only (convert with --dtype f32)");
-  }
-  return t->f32();
+  if (const float* data = t->f32()) return data;
+  auto& copy = widened_.emplace_back(std::make_unique<float[]>(static_cast<size_t>(t->numel())));
+  dtype_to_f32(t->dtype, t->data, t->numel(), copy.get());
+  return copy.get();
 }
 
 Result<LoadedModel> load_model(const std::string& path) {
   MM_ASSIGN_OR_RETURN(Weights file, Weights::open(path));
-  const MmwTensorSource source(file);
+  WidenedTensors widened;
+  const MmwTensorSource source(file, widened);
   auto weights = bind_weights(file.config(), source);
   if (!weights.ok()) {
     const std::string& msg = weights.status().message();
@@ -29,7 +29,7 @@ Result<LoadedModel> load_model(const std::string& path) {
   }
   auto model = Model::create(file.config(), std::move(*weights));
   if (!model.ok()) return Status(model.status().code(), path + ": " + model.status().message());
-  return LoadedModel{std::move(file), std::move(*model)};
+  return LoadedModel{std::move(file), std::move(widened), std::move(*model)};
 }
 
 }  // namespace mm

@@ -40,6 +40,7 @@ class OracleGenerator final : public PatchGenerator {
   bool global_points_in_patch_frame() const override { return false; }
   bool decode_swaps_xz() const override { return false; }
   int max_boundary_faces() const override { return 512; }
+  int patch_faces() const override { return 2000; }
   std::string description() const override { return "oracle (tokenizer self-test, no network)"; }
 };
 

@@ -4,6 +4,7 @@
 
 #include "meshmosaic/model/loader.h"
 #include "meshmosaic/model/patch_engine.h"
+#include "meshmosaic/pipeline/segment.h"
 
 namespace mm {
 namespace {
@@ -57,6 +58,7 @@ class ModelGenerator final : public PatchGenerator {
   bool global_points_in_patch_frame() const override { return model_config().extensions.global_frame == "patch"; }
   bool decode_swaps_xz() const override { return model_config().vocab.decode_swap_xz; }
   int max_boundary_faces() const override { return model_config().extensions.max_boundary_faces; }
+  int patch_faces() const override { return patch_faces_for_window(model_config().decoder.window); }
 
   std::string description() const override {
     const ExtensionsConfig& x = model_config().extensions;

@@ -39,7 +39,7 @@ double seconds_since(Clock::time_point start) {
 
 Status validate(const RunOptions& o) {
   if (o.input_path.empty() || o.output_path.empty()) return usage_error("an input and an output path are required");
-  if (o.patch_faces < 1) return usage_error("--patch-faces must be at least 1");
+  if (o.patch_faces < 0) return usage_error("--patch-faces must be at least 1 (or 0: the model's)");
   if (o.up_axis < 0 || o.up_axis > 2) return usage_error("--up must be x, y or z");
   if (!(o.boundary_margin >= 0) || !std::isfinite(o.boundary_margin))
     return usage_error("--boundary-margin must be a non-negative number");
@@ -51,7 +51,7 @@ Status validate(const RunOptions& o) {
   if (o.oracle && !o.model_path.empty()) return usage_error("--oracle and --model exclude each other");
   if (!o.oracle && o.model_path.empty()) {
     return usage_error(
-        "no model given: pass --model FILE.mmw (convert DeepMesh weights with weights-format/convert_deepmesh.py, or "
+        "no model given and no built-in demo model found: pass --model FILE.mmw or set MESHMOSAIC_MODEL (convert DeepMesh weights with weights-format/convert_deepmesh.py, or "
         "make a random test model with `meshmosaic-weights random --preset tiny tiny.mmw`), or --oracle for the "
         "self-test");
   }
@@ -178,7 +178,6 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   const auto start = Clock::now();
   MM_RETURN_IF_ERROR(validate(o));
   MM_ASSIGN_OR_RETURN(SegmentOptions segment_options, parse_segment_mode(o.segment));
-  segment_options.patch_faces = o.patch_faces;
   segment_options.seed = o.seed;
   if (o.threads > 0) omp_set_num_threads(o.threads);
   RunReport report;
@@ -194,6 +193,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   } else {
     MM_ASSIGN_OR_RETURN(generator, make_generator(o.model_path, o.threads));
   }
+  segment_options.patch_faces = o.patch_faces > 0 ? o.patch_faces : generator->patch_faces();
   report.generator = generator->description();
   report.input_vertices = mesh.n_vertices();
   report.input_faces = mesh.n_faces();

@@ -14,6 +14,10 @@
 
 namespace mm {
 
+int patch_faces_for_window(int window) {
+  return std::max(1, static_cast<int>(std::lround(2000.0 * window / 9000.0)));
+}
+
 Result<SegmentOptions> parse_segment_mode(const std::string& text) {
   SegmentOptions options;
   if (text == "auto") options.mode = SegmentMode::automatic;

@@ -57,10 +57,6 @@ constexpr std::streamoff kSampleCountOffset = 24;
 
 }  // namespace
 
-int default_training_patch_faces(int window) {
-  return std::max(1, static_cast<int>(std::lround(2000.0 * window / 9000.0)));
-}
-
 Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const TrainingOptions& o) {
   MM_RETURN_IF_ERROR(validate(o));
   // The same load path as run_meshmosaic: cleaned, then the shape frame.

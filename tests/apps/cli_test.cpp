@@ -20,9 +20,11 @@ struct RunResult {
   std::string out, err;
 };
 
-RunResult run(const std::string& args, const TempDir& dir) {
+// `env` ("NAME=value ...") is set for the command only.
+RunResult run(const std::string& args, const TempDir& dir, const std::string& env = "") {
   const std::string out = dir.file("stdout.txt"), err = dir.file("stderr.txt");
-  const std::string cmd = std::string(MM_BINARY_DIR) + "/" + args + " > " + out + " 2> " + err + " < /dev/null";
+  const std::string cmd = (env.empty() ? "" : "env " + env + " ") + std::string(MM_BINARY_DIR) + "/" + args + " > " +
+                          out + " 2> " + err + " < /dev/null";
   const int status = std::system(cmd.c_str());
   RunResult r;
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -119,6 +121,57 @@ TEST(MeshmosaicCli, HelpAndVersion) {
   EXPECT_NE(version.out.find("meshmosaic "), std::string::npos);
 }
 
+size_t count(const std::string& text, const std::string& what) {
+  size_t n = 0;
+  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+// Without --model: the shipped demo model (models/demo.mmw), announced once on stderr.
+TEST(MeshmosaicCli, WithoutModelTheDemoModelRunsAndSaysSo) {
+  TempDir dir;
+  const std::string demo = std::string(MESHMOSAIC_SOURCE_DIR) + "/models/demo.mmw";
+  ASSERT_TRUE(std::filesystem::exists(demo)) << demo;
+  const std::string out = dir.file("boat.obj");
+  const RunResult r = run("meshmosaic " + testing_util::data_path("boat.obj") + " " + out + " --seed 3 --report " +
+                              dir.file("r.json"), dir, "MESHMOSAIC_MODEL=");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(count(r.err, "built-in demo model"), 1u) << r.err;
+  EXPECT_NE(r.err.find("example meshes"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--model"), std::string::npos) << r.err;
+  auto mesh = read_mesh(out);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_GT(mesh->n_faces(), 0u);
+  const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("r.json")));
+  EXPECT_NE(report["generator"].get<std::string>().find("demo.mmw"), std::string::npos);
+}
+
+// $MESHMOSAIC_MODEL takes the place of the demo model, silently; a bad one is an error naming it.
+TEST(MeshmosaicCli, ModelFromTheEnvironment) {
+  TempDir dir;
+  const std::string model = make_tiny_model(dir);
+  ASSERT_FALSE(model.empty());
+  const std::string spot = testing_util::data_path("spot.obj"), out = dir.file("a.obj");
+  const std::string common = " --max-patch-tokens 60 --patch-faces 1500 --quiet --report " + dir.file("r.json");
+  const RunResult r = run("meshmosaic " + spot + " " + out + common, dir, "MESHMOSAIC_MODEL=" + model);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("r.json")));
+  EXPECT_NE(report["generator"].get<std::string>().find(model), std::string::npos);
+  std::filesystem::remove(out);
+
+  const std::string missing = dir.file("missing.mmw");
+  const RunResult bad = run("meshmosaic " + spot + " " + out + common, dir, "MESHMOSAIC_MODEL=" + missing);
+  EXPECT_EQ(bad.exit_code, 3) << bad.err;
+  EXPECT_EQ(count_lines(bad.err), 1u) << bad.err;
+  EXPECT_NE(bad.err.find(missing), std::string::npos) << bad.err;
+  EXPECT_FALSE(std::filesystem::exists(out));
+  // --model wins over the environment.
+  const RunResult explicit_model = run("meshmosaic " + spot + " " + out + common + " --model " + model, dir,
+                                       "MESHMOSAIC_MODEL=" + missing);
+  EXPECT_EQ(explicit_model.exit_code, 0) << explicit_model.err;
+}
+
 struct CliCase {
   const char* name;
   std::string args;     // after "meshmosaic "
@@ -139,7 +192,6 @@ TEST(MeshmosaicCli, BadInputAndUsageGetOneLineErrorsAndNoOutput) {
       {"no_arguments", "", 1, "required"},
       {"unknown_option", spot + " " + out + " --frobnicate", 1, "frobnicate"},
       {"bad_threads", spot + " " + out + " --threads many" + o, 1, "threads"},
-      {"no_model", spot + " " + out, 1, "no model given"},
       {"model_and_oracle", spot + " " + out + " --model x.mmw" + o, 1, "exclude"},
       {"missing_model", spot + " " + out + " --model " + dir.file("missing.mmw"), 3, "missing.mmw"},
       {"junk_model", spot + " " + out + " --model " + dir.file("junk.mmw"), 3, "junk.mmw"},

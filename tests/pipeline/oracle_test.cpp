@@ -214,7 +214,7 @@ TEST(Pipeline, BadOptionsFailBeforeAnyWork) {
   };
   testing_util::write_bytes(dir.file("labels.txt"), "0\n1\n");
   const std::vector<Case> cases = {
-      {"patch_faces", [](RunOptions& o) { o.patch_faces = 0; }, ErrorCode::usage},
+      {"patch_faces", [](RunOptions& o) { o.patch_faces = -1; }, ErrorCode::usage},
       {"up", [](RunOptions& o) { o.up_axis = 3; }, ErrorCode::usage},
       {"margin", [](RunOptions& o) { o.boundary_margin = -1; }, ErrorCode::usage},
       {"tokens", [](RunOptions& o) { o.max_patch_tokens = 0; }, ErrorCode::usage},

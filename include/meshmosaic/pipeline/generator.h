@@ -48,6 +48,8 @@ class PatchGenerator {
   virtual bool global_points_in_patch_frame() const = 0;  // config `global_frame` == "patch"
   virtual bool decode_swaps_xz() const = 0;       // DeepMesh's sample.py convention
   virtual int max_boundary_faces() const = 0;
+  // Mean input faces per patch the model is made for (patch_faces_for_window of its window).
+  virtual int patch_faces() const = 0;
   virtual std::string description() const = 0;
 };
 

@@ -23,7 +23,7 @@ struct RunOptions {
   std::string model_path;         // .mmw; empty with oracle
   bool oracle = false;            // self-test: tokenizer tokens instead of the network
   std::string segment = "auto";   // auto | random | components | none | labels:FILE
-  int patch_faces = 2000;
+  int patch_faces = 0;            // 0: the model's (patch_faces_for_window; 2000 for DeepMesh, oracle)
   int up_axis = 1;                // 0 x, 1 y, 2 z
   double boundary_margin = 0.02;  // fraction of the shape's bounding-box diagonal
   int max_patch_tokens = 20000;

@@ -21,6 +21,10 @@ struct SegmentOptions {
   std::string labels_path;     // labels mode: one integer per line, in face order
 };
 
+// Patch size for a model whose level-0 window is `window` tokens: the paper's 2000 faces per patch
+// belong to DeepMesh's 9000-token window, so the size scales with the window (168 for 756).
+int patch_faces_for_window(int window);
+
 // Parses "auto", "random", "components", "none" or "labels:FILE".
 Result<SegmentOptions> parse_segment_mode(const std::string& text);
 

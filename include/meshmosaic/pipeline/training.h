@@ -19,7 +19,7 @@ namespace mm {
 struct TrainingOptions {
   // Mean input faces per patch of the random segmentation: N_seg = round(N_f / patch_faces *
   // U[0.5, 2.5]). The paper's 2000 suits a 9000-token window; scale it with the window
-  // (default_training_patch_faces).
+  // (patch_faces_for_window, which inference uses too).
   int patch_faces = 336;
   int n_points = 2048;            // per cloud; 0: no point clouds
   int max_boundary_faces = 512;
@@ -27,9 +27,6 @@ struct TrainingOptions {
   int up_axis = 1;                // as --up
   bool global_in_patch_frame = false;  // config global_frame == "patch"
 };
-
-// The paper's mean patch size (2000 faces for a 9000-token window) scaled to `window` tokens.
-int default_training_patch_faces(int window);
 
 struct TrainingPatch {
   int32_t patch_id = 0;                // label of the random segmentation

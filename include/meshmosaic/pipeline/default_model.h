@@ -1,0 +1,28 @@
+// Which model `meshmosaic` uses when it is given no --model: $MESHMOSAIC_MODEL when set, else the
+// built-in demo model (docs/demo-model.md), looked for where `cmake --install` puts it
+// (<prefix>/share/meshmosaic/demo.mmw, next to <prefix>/bin) and then in the source tree the
+// build came from (models/demo.mmw).
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace mm {
+
+struct DefaultModel {
+  std::string path;
+  std::string notice;  // one line for stderr when it is the demo model; empty for $MESHMOSAIC_MODEL
+};
+
+// nullopt when there is none (run_meshmosaic then asks for --model).
+std::optional<DefaultModel> find_default_model();
+
+// Where the demo model is looked for, in order.
+std::vector<std::string> demo_model_candidates();
+
+// "using the built-in demo model PATH, trained on N example meshes (...); ..." with the meshes
+// named in the file's provenance.
+std::string demo_model_notice(const std::string& path);
+
+}  // namespace mm
