@@ -1,4 +1,4 @@
-// `meshmosaic-weights random | info | dump | verify`: argument parsing only; the work is in
+// `meshmosaic-weights random | info | dump | verify | convert`: argument parsing only; the work is in
 // src/model/config.cpp and src/weights/.
 #include <CLI/CLI.hpp>
 
@@ -97,6 +97,16 @@ int run_verify(const std::string& path, bool quiet) {
   return 0;
 }
 
+int run_convert(const std::string& input, const std::string& dtype_text, const std::string& output) {
+  const auto dtype = mm::parse_dtype(dtype_text);
+  if (!dtype) return mm::report_error(kTool, mm::usage_error("--dtype: unknown dtype '" + dtype_text + "' (f32, f16, bf16, q8_0)"));
+  auto w = mm::Weights::open(input);
+  if (!w.ok()) return mm::report_error(kTool, w.status());
+  const mm::Status s = mm::convert_weights(*w, *dtype, output);
+  if (!s.ok()) return mm::report_error(kTool, s);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -132,10 +142,17 @@ int main(int argc, char** argv) {
   verify->add_option("file", verify_path, ".mmw file")->required();
   verify->add_flag("--quiet,-q", verify_quiet, "print nothing but errors");
 
+  std::string convert_in, convert_out, convert_dtype;
+  CLI::App* convert = app.add_subcommand("convert", "write a file again with its tensors stored in another dtype");
+  convert->add_option("file", convert_in, ".mmw file")->required();
+  convert->add_option("output", convert_out, "output .mmw file")->required();
+  convert->add_option("--dtype", convert_dtype, "f32 | f16 | bf16 | q8_0 (1-D tensors stay f32)")->required();
+
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   if (random->parsed()) return run_random(ra);
   if (info->parsed()) return run_info(info_path, info_json);
   if (dump->parsed()) return run_dump(dump_path, dump_out);
   if (verify->parsed()) return run_verify(verify_path, verify_quiet);
+  if (convert->parsed()) return run_convert(convert_in, convert_dtype, convert_out);
   return mm::report_error(kTool, mm::usage_error("no subcommand (see --help)"));
 }

@@ -6,6 +6,8 @@
 #include <cstring>
 #include <nlohmann/json.hpp>
 
+#include "meshmosaic/weights/writer.h"
+
 namespace mm {
 
 namespace {
@@ -128,6 +130,17 @@ std::string weights_info_json(const Weights& w) {
   }
   j["tensors"] = std::move(tensors);
   return j.dump(1, ' ', /*ensure_ascii=*/false, json::error_handler_t::replace);
+}
+
+Status convert_weights(const Weights& w, DType dtype, const std::string& path) {
+  auto provenance = nlohmann::json::parse(w.provenance_json(), nullptr, false);
+  if (!provenance.is_object()) provenance = nlohmann::json::object();
+  provenance["dtype"] = dtype_name(dtype);
+  return write_weights(path, w.config(), dtype, provenance.dump(), [&](const TensorSpec& spec, size_t, float* values) {
+    // The file was validated against the same config, so every expected tensor is present.
+    const TensorView* t = w.find(spec.name);
+    dtype_to_f32(t->dtype, t->data, t->numel(), values);
+  });
 }
 
 Status dump_weights_f32(const Weights& w, const std::string& path) {

@@ -172,6 +172,24 @@ TEST(MeshmosaicCli, ModelFromTheEnvironment) {
   EXPECT_EQ(explicit_model.exit_code, 0) << explicit_model.err;
 }
 
+TEST(WeightsCli, ConvertErrorsLeaveNoFile) {
+  TempDir dir;
+  const std::string model = make_tiny_model(dir), out = dir.file("out.mmw");
+  ASSERT_FALSE(model.empty());
+  testing_util::write_bytes(dir.file("junk.mmw"), std::string(1000, 'x'));
+  const RunResult bad_dtype = run("meshmosaic-weights convert " + model + " " + out + " --dtype f8", dir);
+  EXPECT_EQ(bad_dtype.exit_code, 1) << bad_dtype.err;
+  EXPECT_NE(bad_dtype.err.find("f8"), std::string::npos) << bad_dtype.err;
+  const RunResult junk = run("meshmosaic-weights convert " + dir.file("junk.mmw") + " " + out + " --dtype f16", dir);
+  EXPECT_EQ(junk.exit_code, 3) << junk.err;
+  EXPECT_EQ(count_lines(junk.err), 1u) << junk.err;
+  EXPECT_NE(junk.err.find("junk.mmw"), std::string::npos) << junk.err;
+  EXPECT_FALSE(std::filesystem::exists(out));
+  const RunResult ok = run("meshmosaic-weights convert " + model + " " + out + " --dtype f16", dir);
+  EXPECT_EQ(ok.exit_code, 0) << ok.err;
+  EXPECT_EQ(run("meshmosaic-weights verify -q " + out, dir).exit_code, 0);
+}
+
 struct CliCase {
   const char* name;
   std::string args;     // after "meshmosaic "

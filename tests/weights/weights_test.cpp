@@ -355,5 +355,38 @@ TEST(WeightsTools, InfoAndDump) {
   }
 }
 
+// f32 -> f16 keeps config and provenance and stores each value as the f16 writer would; f16 -> f32
+// then gives back exactly those values; the same file converted to its own dtype is byte-identical.
+TEST(WeightsTools, Convert) {
+  TempDir dir;
+  ModelConfig c = tiny();
+  ASSERT_TRUE(enable_extensions(c, "gru,global").ok());
+  const std::string f32_path = write_random(dir, "a.mmw", c, 3);
+  const Weights a = open_ok(f32_path);
+  ASSERT_TRUE(convert_weights(a, DType::f16, dir.file("b.mmw")).ok());
+  const Weights b = open_ok(dir.file("b.mmw"));
+  EXPECT_EQ(json::parse(b.provenance_json())["init"], "random");
+  EXPECT_EQ(json::parse(b.provenance_json())["dtype"], "f16");
+  EXPECT_EQ(json::parse(weights_info_json(b))["config"], json::parse(weights_info_json(a))["config"]);
+  ASSERT_EQ(a.tensors().size(), b.tensors().size());
+  const Weights direct = open_ok(write_random(dir, "direct.mmw", c, 3, DType::f16));
+  for (size_t i = 0; i < a.tensors().size(); ++i) {
+    const TensorView &ta = a.tensors()[i], &tb = b.tensors()[i];
+    EXPECT_EQ(ta.name, tb.name);
+    EXPECT_EQ(tb.dtype, direct.tensors()[i].dtype) << tb.name;
+    const std::vector<float> va = ta.to_f32(), vb = tb.to_f32();
+    EXPECT_EQ(vb, direct.tensors()[i].to_f32()) << tb.name;
+    for (size_t k = 0; k < va.size(); ++k) {
+      const float want = tb.dtype == DType::f16 ? f16_to_f32(f32_to_f16(va[k])) : va[k];  // 1-D tensors stay f32
+      ASSERT_EQ(vb[k], want) << tb.name << " " << k;
+    }
+  }
+  ASSERT_TRUE(convert_weights(b, DType::f32, dir.file("c.mmw")).ok());
+  const Weights back = open_ok(dir.file("c.mmw"));
+  for (size_t i = 0; i < b.tensors().size(); ++i) EXPECT_EQ(back.tensors()[i].to_f32(), b.tensors()[i].to_f32());
+  ASSERT_TRUE(convert_weights(b, DType::f16, dir.file("d.mmw")).ok());
+  EXPECT_EQ(test::read_bytes(dir.file("d.mmw")), test::read_bytes(dir.file("b.mmw")));
+}
+
 }  // namespace
 }  // namespace mm

@@ -1,4 +1,4 @@
-// What `meshmosaic-weights info | dump | verify` print and write, as library functions.
+// What `meshmosaic-weights info | dump | verify | convert` print and write, as library functions.
 #pragma once
 
 #include <cstdint>
@@ -19,6 +19,11 @@ std::string weights_info_json(const Weights& weights);
 // Writes every tensor's values converted to little-endian f32, in file order, back to back
 // (numel * 4 bytes each, no padding) to `path` (through a temporary file).
 Status dump_weights_f32(const Weights& weights, const std::string& path);
+
+// Writes `weights` again with every tensor stored as `dtype` (storage_dtype rules: tensors that
+// cannot be stored so stay f32); config and provenance are kept, the provenance's "dtype" set.
+// Values go through f32, so f32 -> f16 -> f32 round-trips exactly what f16 holds.
+Status convert_weights(const Weights& weights, DType dtype, const std::string& path);
 
 // Reads every value (so it touches the whole file) and counts NaN and infinite values.
 struct TensorValueStats {
