@@ -132,6 +132,27 @@ class DemoModel(nn.Module):
                 nn.init.zeros_(self.boundary_gru.proj.weight)
                 nn.init.zeros_(self.boundary_gru.proj.bias)
 
+    def load_mmw(self, path):
+        """Every tensor from a .mmw this trainer wrote for the same config (the converter's
+        re-layout undone): a warm start from an earlier run."""
+        f = mmw.MmwFile(path)
+        if f.config != self.cfg_dict:
+            raise SystemExit("%s: error: %s: --init model has another config than these options" % (TOOL, path))
+        modules = {"global_condition.proj": self.global_condition.proj if self.global_condition is not None else None,
+                   "boundary_gru.proj": self.boundary_gru.proj if self.boundary_gru is not None else None}
+        with torch.no_grad():
+            for name, _, _ in mmw.expected_tensors(self.cfg_dict):
+                a = f.array(name)
+                rule = convert_deepmesh.relayout_rule(name, self.cfg_dict)
+                t = torch.from_numpy(np.array(mmw.blocks_to_interleaved(a, *rule) if rule else a, dtype=np.float32))
+                if name in self.index:
+                    self.params[self.index[name]].copy_(t)
+                elif name.startswith("boundary_gru.gru."):
+                    getattr(self.boundary_gru.gru, name[len("boundary_gru.gru."):]).copy_(t)
+                else:
+                    module, field = name.rsplit(".", 1)
+                    getattr(modules[module], field).copy_(t)
+
     def sd(self):
         return {n: self.params[i] for n, i in self.index.items()}
 
@@ -347,9 +368,13 @@ def train(args):
 
     cfg = demo_config(args)
     model = DemoModel(cfg, args.seed, zero_extensions=not args.random_extensions)
+    if args.init:
+        model.load_mmw(args.init)
     n_params = sum(int(np.prod(s)) for _, s, _ in mmw.expected_tensors(cfg))
     provenance = {"trainer": TOOL, "seed": args.seed, "shapes": [os.path.basename(s) for s in args.shapes],
                   "extensions": args.extensions}
+    if args.init:
+        provenance["init"] = {"file": os.path.basename(args.init), "steps": mmw.MmwFile(args.init).provenance.get("steps")}
     write_model(model, args.out, dict(provenance, steps=0))
     check_with_engine(weights_tool, args.out)
     say("%s: %d parameters, extensions %s, window %d, C++ loader accepts the config" %
@@ -495,6 +520,7 @@ def parse_args(argv):
     p.add_argument("--eval-every", type=int, default=100)
     p.add_argument("--eval-samples", type=int, default=16)
     p.add_argument("--save-every", type=int, default=200)
+    p.add_argument("--init", default="", help="start from the weights of a .mmw this trainer wrote (same options)")
     p.add_argument("--state", default="", help="training state (model, optimizer, data, RNGs) saved here with the model")
     p.add_argument("--resume", action="store_true", help="continue from --state: the same run as without a break")
     p.add_argument("--pause-after", type=float, default=0,

@@ -1,7 +1,8 @@
 """train_demo.py end to end on a tiny model: the written .mmw is accepted by the C++ loader and
 computes what the trainer computes (engine parity with every extension exercised), the same
 command writes the same bytes, and a run paused and resumed (--state, --pause-after, --resume)
-writes exactly the file of the run without a break. Also: resuming with other options fails.
+writes exactly the file of the run without a break, and --init starts from a written model's
+weights. Also: resuming with other options fails.
 
 Run by ctest with MESHMOSAIC_BUILD_DIR and MESHMOSAIC_SOURCE_DIR set, or by hand:
     MESHMOSAIC_BUILD_DIR=build/release /usr/bin/python3 tests/weights/train_demo_test.py
@@ -22,6 +23,9 @@ TINY = ["--build-dir", BUILD, "--shapes", "tests/data/boat.obj", "tests/data/tea
         "--encoder-width", "64", "--latents", "16", "--points", "256", "--window", "378", "--draws", "1",
         "--batch", "2", "--eval-samples", "2", "--max-boundary-faces", "24", "--random-extensions",
         "--threads", "1", "--log-every", "1"]
+
+sys.path.insert(0, os.path.join(SRC, "weights-format"))
+import mmw  # noqa: E402
 
 FAILURES = []
 
@@ -65,6 +69,17 @@ def main():
         code, log = train("--out", c, "--steps", "6", "--state", state, "--resume")
         check(code == 0 and "resumed from" in log, "the run resumes:\n" + log)
         check(code == 0 and read(a) == read(c), "paused and resumed = the same bytes as without a break")
+
+        # --init with no steps writes the same tensors back (through the re-layout and its inverse).
+        e = os.path.join(tmp, "e.mmw")
+        code, log = train("--out", e, "--steps", "0", "--init", a)
+        check(code == 0, "--init run exits 0:\n" + log)
+        if code == 0:
+            fa, fe = mmw.MmwFile(a), mmw.MmwFile(e)
+            check(fa.names() == fe.names(), "--init: same tensors")
+            check(all((fa.array(n) == fe.array(n)).all() for n in fa.names()), "--init: the same values")
+        code, log = train("--out", e, "--steps", "0", "--init", a, "--width", "96")
+        check(code != 0 and "another config" in log, "--init with another config is refused:\n" + log)
 
         code, log = train("--out", c, "--steps", "6", "--state", state, "--resume", "--lr", "0.5")
         check(code != 0 and "saved with other options" in log, "resuming with another --lr is refused:\n" + log)
