@@ -3,9 +3,9 @@
 JOBS ?= $(shell nproc)
 DEMO_IN  ?= examples/spot.obj
 DEMO_OUT ?= out/spot.ply
-# Until a trained model ships, the demo runs a tiny random model: it exercises every stage, and its
-# output is noise, not an artist mesh.
-DEMO_MODEL ?= out/tiny-random.mmw
+# The demo runs the built-in demo model (models/demo.mmw, docs/demo-model.md); DEMO_MODEL=FILE.mmw
+# runs another one.
+DEMO_MODEL ?=
 # Tests build with warnings as errors.
 TEST_PRESET := ci
 
@@ -19,9 +19,8 @@ build: deps
 	cmake --build --preset release -j $(JOBS)
 
 demo: build
-	mkdir -p $(dir $(DEMO_OUT)) $(dir $(DEMO_MODEL))
-	test -f $(DEMO_MODEL) || ./build/release/meshmosaic-weights random --preset tiny --seed 1 $(DEMO_MODEL)
-	./build/release/meshmosaic $(DEMO_IN) $(DEMO_OUT) --model $(DEMO_MODEL) --grammar --max-patch-tokens 4000 --report out/report.json
+	mkdir -p $(dir $(DEMO_OUT))
+	./build/release/meshmosaic $(DEMO_IN) $(DEMO_OUT) $(if $(DEMO_MODEL),--model $(DEMO_MODEL)) --report out/report.json
 
 test: deps
 	cmake --preset $(TEST_PRESET)

@@ -457,7 +457,7 @@ def train(args):
         if step % args.save_every == 0:
             write_model(model, args.out, dict(provenance, steps=step))
             save_state()
-        if pause_at is not None and time.time() >= pause_at and step < args.steps:
+        if ((pause_at is not None and time.time() >= pause_at) or step == args.stop_step) and step < args.steps:
             write_model(model, args.out, dict(provenance, steps=step))
             save_state()
             say("paused at step %d; continue with the same command and --resume" % step)
@@ -482,7 +482,7 @@ def resumable_args(args):
     """The options a resumed run must share with the run that saved the state (everything that
     shapes the model, the data or the schedule; not the step budget, logs or output paths)."""
     skip = {"out", "build_dir", "threads", "dtype", "log", "log_every", "eval_every", "save_every", "state", "resume",
-            "pause_after"}
+            "pause_after", "stop_step"}
     return {k: v for k, v in sorted(vars(args).items()) if k not in skip}
 
 
@@ -525,6 +525,8 @@ def parse_args(argv):
     p.add_argument("--resume", action="store_true", help="continue from --state: the same run as without a break")
     p.add_argument("--pause-after", type=float, default=0,
                    help="save the state and stop after this many minutes of this process (schedule unchanged)")
+    p.add_argument("--stop-step", type=int, default=0,
+                   help="save the state and stop after this step (schedule unchanged): the model at that step")
     args = p.parse_args(argv)
     if (args.resume or args.pause_after > 0) and not args.state:
         p.error("--resume and --pause-after need --state FILE")

@@ -62,10 +62,13 @@ def main():
         code, log = train("--out", b, "--steps", "6")
         check(code == 0 and read(a) == read(b), "the same command writes the same bytes")
 
-        # Paused after the first step (--pause-after 1e-9 minutes), then resumed to the end.
+        # Paused after the first step (--pause-after 1e-9 minutes), again after the third
+        # (--stop-step 3), then resumed to the end.
         state = os.path.join(tmp, "c.state.pt")
         code, log = train("--out", c, "--steps", "6", "--state", state, "--pause-after", "1e-9")
         check(code == 0 and "paused at step 1" in log, "the run pauses:\n" + log)
+        code, log = train("--out", c, "--steps", "6", "--state", state, "--resume", "--stop-step", "3")
+        check(code == 0 and "paused at step 3" in log, "the run stops at --stop-step:\n" + log)
         code, log = train("--out", c, "--steps", "6", "--state", state, "--resume")
         check(code == 0 and "resumed from" in log, "the run resumes:\n" + log)
         check(code == 0 and read(a) == read(c), "paused and resumed = the same bytes as without a break")
