@@ -2,13 +2,16 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "meshmosaic/weights/weights.h"
 
 namespace mm {
+namespace {
 
+// Where the demo model is looked for, in order.
 std::vector<std::string> demo_model_candidates() {
   std::vector<std::string> out;
   std::error_code ec;
@@ -33,6 +36,8 @@ std::string demo_model_notice(const std::string& path) {
          " to show the method, not a production model; for real weights pass --model FILE.mmw "
          "(weights-format/convert_deepmesh.py converts DeepMesh checkpoints) or set MESHMOSAIC_MODEL";
 }
+
+}  // namespace
 
 std::optional<DefaultModel> find_default_model() {
   if (const char* env = std::getenv("MESHMOSAIC_MODEL"); env != nullptr && *env != '\0') return DefaultModel{env, ""};

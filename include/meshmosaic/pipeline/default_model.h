@@ -6,7 +6,6 @@
 
 #include <optional>
 #include <string>
-#include <vector>
 
 namespace mm {
 
@@ -15,14 +14,8 @@ struct DefaultModel {
   std::string notice;  // one line for stderr when it is the demo model; empty for $MESHMOSAIC_MODEL
 };
 
-// nullopt when there is none (run_meshmosaic then asks for --model).
+// nullopt when there is none (run_meshmosaic then asks for --model). The demo model's notice
+// names the meshes listed in the file's provenance ("shapes").
 std::optional<DefaultModel> find_default_model();
-
-// Where the demo model is looked for, in order.
-std::vector<std::string> demo_model_candidates();
-
-// "using the built-in demo model PATH, trained on N example meshes (...); ..." with the meshes
-// named in the file's provenance.
-std::string demo_model_notice(const std::string& path);
 
 }  // namespace mm
