@@ -21,8 +21,11 @@ with the RoPE offset of that start, as the engine's sliding window sees them.
 Training samples come from `meshmosaic-trainset` (the C++ pipeline's own per-patch preparation),
 regenerated every chunk with a new seed, so segmentations and point clouds are fresh.
 
-    /usr/bin/python3 weights-format/train_demo.py --out out/demo.mmw \\
-        --build-dir build/release --window 756 --minutes 36 --seed 1
+    /usr/bin/python3 weights-format/train_demo.py --out out/demo-stage1.mmw --window 756 \\
+        --max-boundary-faces 43 --batch 8 --draws 4 --steps 2400 --warmup 100 --seed 1
+
+(the shipped model's stage 1; docs/demo-model.md has the whole recipe). --state/--pause-after/
+--resume spread one run over several sittings with the same result; --init starts a new stage.
 
 The result is written through mmw.write_mmw with convert_deepmesh.relayout_rule, the path
 the DeepMesh converter uses, so the engine loads it unchanged.
@@ -479,8 +482,8 @@ def train(args):
 
 
 def resumable_args(args):
-    """The options a resumed run must share with the run that saved the state (everything that
-    shapes the model, the data or the schedule; not the step budget, logs or output paths)."""
+    """The options a resumed run must share with the run that saved the state: everything that
+    shapes the model, the data or the schedule (the step budget too); not logs, paths or pauses."""
     skip = {"out", "build_dir", "threads", "dtype", "log", "log_every", "eval_every", "save_every", "state", "resume",
             "pause_after", "stop_step"}
     return {k: v for k, v in sorted(vars(args).items()) if k not in skip}
