@@ -137,7 +137,7 @@ class DemoModel(nn.Module):
 
     def load_mmw(self, path):
         """Every tensor from a .mmw this trainer wrote for the same config (the converter's
-        re-layout undone): a warm start from an earlier run."""
+        re-layout undone): a warm start from an earlier run. Returns the file's provenance."""
         f = mmw.MmwFile(path)
         if f.config != self.cfg_dict:
             raise SystemExit("%s: error: %s: --init model has another config than these options" % (TOOL, path))
@@ -155,6 +155,7 @@ class DemoModel(nn.Module):
                 else:
                     module, field = name.rsplit(".", 1)
                     getattr(modules[module], field).copy_(t)
+        return f.provenance
 
     def sd(self):
         return {n: self.params[i] for n, i in self.index.items()}
@@ -371,13 +372,12 @@ def train(args):
 
     cfg = demo_config(args)
     model = DemoModel(cfg, args.seed, zero_extensions=not args.random_extensions)
-    if args.init:
-        model.load_mmw(args.init)
+    init_provenance = model.load_mmw(args.init) if args.init else None
     n_params = sum(int(np.prod(s)) for _, s, _ in mmw.expected_tensors(cfg))
     provenance = {"trainer": TOOL, "seed": args.seed, "shapes": [os.path.basename(s) for s in args.shapes],
                   "extensions": args.extensions}
     if args.init:
-        provenance["init"] = {"file": os.path.basename(args.init), "steps": mmw.MmwFile(args.init).provenance.get("steps")}
+        provenance["init"] = {"file": os.path.basename(args.init), "steps": init_provenance.get("steps")}
     write_model(model, args.out, dict(provenance, steps=0))
     check_with_engine(weights_tool, args.out)
     say("%s: %d parameters, extensions %s, window %d, C++ loader accepts the config" %
