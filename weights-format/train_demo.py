@@ -32,7 +32,6 @@ the DeepMesh converter uses, so the engine loads it unchanged.
 """
 
 import argparse
-import json
 import math
 import os
 import random
