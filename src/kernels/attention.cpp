@@ -29,8 +29,11 @@ MM_TARGET_AVX512 inline void weighted_sum_cols_avx512(const float* p, const floa
                                                       float* out) {
   __m512 acc[W];
   for (int c = 0; c < W; ++c) acc[c] = _mm512_setzero_ps();
+  // Rows a few (≥ 2 KB) ahead are prefetched: the hardware prefetchers alone fall short (see dot_rows).
+  const int64_t ahead = std::max<int64_t>(1, 2048 / (64 * W)) * v_row;
   for (int j = 0; j < n; ++j, v += v_row) {
     const __m512 pj = _mm512_set1_ps(p[j]);
+    for (int c = 0; c < W; ++c) _mm_prefetch(reinterpret_cast<const char*>(v + ahead + 16 * c), _MM_HINT_T0);
     for (int c = 0; c < W; ++c) acc[c] = _mm512_fmadd_ps(pj, _mm512_loadu_ps(v + 16 * c), acc[c]);
   }
   for (int c = 0; c < W; ++c) _mm512_storeu_ps(out + 16 * c, acc[c]);

@@ -13,47 +13,53 @@ namespace mm::kernels {
 
 namespace {
 
-MM_TARGET_AVX512 float sum_avx512(const float* p, size_t n) {
-  __m512 a0 = _mm512_setzero_ps(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
+// Integer sums: any bit pattern (weights included) is read at full speed, without the slow paths
+// floating-point adds take on subnormal or non-finite values.
+MM_TARGET_AVX512 uint32_t sum_avx512(const int32_t* p, size_t n) {
+  __m512i a0 = _mm512_setzero_si512(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
   for (size_t i = 0; i + 128 <= n; i += 128) {
-    a0 = _mm512_add_ps(a0, _mm512_load_ps(p + i));
-    a1 = _mm512_add_ps(a1, _mm512_load_ps(p + i + 16));
-    a2 = _mm512_add_ps(a2, _mm512_load_ps(p + i + 32));
-    a3 = _mm512_add_ps(a3, _mm512_load_ps(p + i + 48));
-    a4 = _mm512_add_ps(a4, _mm512_load_ps(p + i + 64));
-    a5 = _mm512_add_ps(a5, _mm512_load_ps(p + i + 80));
-    a6 = _mm512_add_ps(a6, _mm512_load_ps(p + i + 96));
-    a7 = _mm512_add_ps(a7, _mm512_load_ps(p + i + 112));
+    a0 = _mm512_add_epi32(a0, _mm512_load_si512(p + i));
+    a1 = _mm512_add_epi32(a1, _mm512_load_si512(p + i + 16));
+    a2 = _mm512_add_epi32(a2, _mm512_load_si512(p + i + 32));
+    a3 = _mm512_add_epi32(a3, _mm512_load_si512(p + i + 48));
+    a4 = _mm512_add_epi32(a4, _mm512_load_si512(p + i + 64));
+    a5 = _mm512_add_epi32(a5, _mm512_load_si512(p + i + 80));
+    a6 = _mm512_add_epi32(a6, _mm512_load_si512(p + i + 96));
+    a7 = _mm512_add_epi32(a7, _mm512_load_si512(p + i + 112));
   }
-  a0 = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(a0, a1), _mm512_add_ps(a2, a3)),
-                     _mm512_add_ps(_mm512_add_ps(a4, a5), _mm512_add_ps(a6, a7)));
-  return _mm512_reduce_add_ps(a0);
+  a0 = _mm512_add_epi32(_mm512_add_epi32(_mm512_add_epi32(a0, a1), _mm512_add_epi32(a2, a3)),
+                        _mm512_add_epi32(_mm512_add_epi32(a4, a5), _mm512_add_epi32(a6, a7)));
+  return static_cast<uint32_t>(_mm512_reduce_add_epi32(a0));
 }
 
-MM_TARGET_AVX2 float sum_avx2(const float* p, size_t n) {
-  __m256 a0 = _mm256_setzero_ps(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
+MM_TARGET_AVX2 uint32_t sum_avx2(const int32_t* p, size_t n) {
+  __m256i a0 = _mm256_setzero_si256(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
   for (size_t i = 0; i + 64 <= n; i += 64) {
-    a0 = _mm256_add_ps(a0, _mm256_load_ps(p + i));
-    a1 = _mm256_add_ps(a1, _mm256_load_ps(p + i + 8));
-    a2 = _mm256_add_ps(a2, _mm256_load_ps(p + i + 16));
-    a3 = _mm256_add_ps(a3, _mm256_load_ps(p + i + 24));
-    a4 = _mm256_add_ps(a4, _mm256_load_ps(p + i + 32));
-    a5 = _mm256_add_ps(a5, _mm256_load_ps(p + i + 40));
-    a6 = _mm256_add_ps(a6, _mm256_load_ps(p + i + 48));
-    a7 = _mm256_add_ps(a7, _mm256_load_ps(p + i + 56));
+    a0 = _mm256_add_epi32(a0, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i)));
+    a1 = _mm256_add_epi32(a1, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 8)));
+    a2 = _mm256_add_epi32(a2, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 16)));
+    a3 = _mm256_add_epi32(a3, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 24)));
+    a4 = _mm256_add_epi32(a4, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 32)));
+    a5 = _mm256_add_epi32(a5, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 40)));
+    a6 = _mm256_add_epi32(a6, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 48)));
+    a7 = _mm256_add_epi32(a7, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 56)));
   }
-  a0 = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(a0, a1), _mm256_add_ps(a2, a3)),
-                     _mm256_add_ps(_mm256_add_ps(a4, a5), _mm256_add_ps(a6, a7)));
-  return detail::hsum256(a0);
+  a0 = _mm256_add_epi32(_mm256_add_epi32(_mm256_add_epi32(a0, a1), _mm256_add_epi32(a2, a3)),
+                        _mm256_add_epi32(_mm256_add_epi32(a4, a5), _mm256_add_epi32(a6, a7)));
+  alignas(32) uint32_t lanes[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), a0);
+  uint32_t t = 0;
+  for (uint32_t v : lanes) t += v;
+  return t;
 }
 
-float sum_portable(const float* p, size_t n) {
-  float s[16] = {};
+uint32_t sum_portable(const int32_t* p, size_t n) {
+  uint32_t s[16] = {};
   for (size_t i = 0; i + 16 <= n; i += 16) {
-    for (int l = 0; l < 16; ++l) s[l] += p[i + l];
+    for (int l = 0; l < 16; ++l) s[l] += static_cast<uint32_t>(p[i + l]);
   }
-  float t = 0;
-  for (float v : s) t += v;
+  uint32_t t = 0;
+  for (uint32_t v : s) t += v;
   return t;
 }
 
@@ -65,28 +71,38 @@ double measure_read_bandwidth(size_t bytes, int n_threads, int reps) {
     void operator()(float* p) const { ::operator delete[](p, std::align_val_t(64)); }
   };
   std::unique_ptr<float[], Free> buf(new (std::align_val_t(64)) float[n]);
-  const Isa isa = active_isa();
-  volatile float sink = 0.0f;
-  double best = 0.0;
 #pragma omp parallel num_threads(n_threads)
   {
     int64_t b, e;
     detail::split_range(int64_t(n), omp_get_num_threads(), omp_get_thread_num(), 1024, &b, &e);
     for (int64_t i = b; i < e; ++i) buf[i] = 1.0f;  // first touch by the reading thread
   }
+  return measure_read_bandwidth_of(buf.get(), n * sizeof(float), n_threads, reps);
+}
+
+double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, int reps) {
+  // Whole 4 KiB blocks from the first 64-byte boundary: the kernels use aligned loads.
+  const auto first = (reinterpret_cast<uintptr_t>(data) + 63) & ~uintptr_t(63);
+  const size_t skip = first - reinterpret_cast<uintptr_t>(data);
+  const size_t n = bytes > skip ? ((bytes - skip) / sizeof(float)) & ~size_t(1023) : 0;
+  if (n == 0) return 0.0;
+  const auto* base = reinterpret_cast<const int32_t*>(first);
+  const Isa isa = active_isa();
+  volatile int32_t sink = 0;
+  double best = 0.0;
   for (int r = 0; r < reps; ++r) {
     const auto t0 = std::chrono::steady_clock::now();
-    float total = 0.0f;
+    uint32_t total = 0;
 #pragma omp parallel num_threads(n_threads) reduction(+ : total)
     {
       int64_t b, e;
       detail::split_range(int64_t(n), omp_get_num_threads(), omp_get_thread_num(), 1024, &b, &e);
-      const float* p = buf.get() + b;
+      const int32_t* p = base + b;
       const size_t len = size_t(e - b);
       total += isa == Isa::avx512 ? sum_avx512(p, len) : isa == Isa::avx2 ? sum_avx2(p, len) : sum_portable(p, len);
     }
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    sink = sink + total;
+    sink = sink + int32_t(total);
     best = std::max(best, double(n) * sizeof(float) / dt);
   }
   return best;

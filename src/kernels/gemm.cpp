@@ -258,9 +258,11 @@ void gemm_serial(BLayout layout, const float* a, int64_t lda, const float* b, in
 // ---- matrix-vector ------------------------------------------------------------------------------
 
 // R dot products w(r, :) · x. Per row: two accumulators over 32-wide steps, then a 16-wide step,
-// then a masked tail; the order is the same for every R.
-template <int R>
-MM_TARGET_AVX512 inline void dot_rows_avx512(const float* w, int64_t ldw, const float* x, int k, float* out) {
+// then a masked tail; the order is the same for every R (so results do not depend on R).
+// With PF, `ahead` (the same columns PF-many bytes further on) is prefetched as w is read.
+template <int R, bool PF>
+MM_TARGET_AVX512 inline void dot_rows_avx512(const float* w, int64_t ldw, const float* ahead, const float* x, int k,
+                                             float* out) {
   __m512 acc0[R], acc1[R];
   for (int r = 0; r < R; ++r) {
     acc0[r] = _mm512_setzero_ps();
@@ -271,6 +273,10 @@ MM_TARGET_AVX512 inline void dot_rows_avx512(const float* w, int64_t ldw, const 
     const __m512 x0 = _mm512_loadu_ps(x + p);
     const __m512 x1 = _mm512_loadu_ps(x + p + 16);
     for (int r = 0; r < R; ++r) {
+      if constexpr (PF) {
+        _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p), _MM_HINT_T0);
+        _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p + 16), _MM_HINT_T0);
+      }
       acc0[r] = _mm512_fmadd_ps(_mm512_loadu_ps(w + r * ldw + p), x0, acc0[r]);
       acc1[r] = _mm512_fmadd_ps(_mm512_loadu_ps(w + r * ldw + p + 16), x1, acc1[r]);
     }
@@ -290,8 +296,9 @@ MM_TARGET_AVX512 inline void dot_rows_avx512(const float* w, int64_t ldw, const 
   for (int r = 0; r < R; ++r) out[r] = _mm512_reduce_add_ps(_mm512_add_ps(acc0[r], acc1[r]));
 }
 
-template <int R>
-MM_TARGET_AVX2 inline void dot_rows_avx2(const float* w, int64_t ldw, const float* x, int k, float* out) {
+template <int R, bool PF>
+MM_TARGET_AVX2 inline void dot_rows_avx2(const float* w, int64_t ldw, const float* ahead, const float* x, int k,
+                                         float* out) {
   __m256 acc0[R], acc1[R];
   for (int r = 0; r < R; ++r) {
     acc0[r] = _mm256_setzero_ps();
@@ -302,6 +309,7 @@ MM_TARGET_AVX2 inline void dot_rows_avx2(const float* w, int64_t ldw, const floa
     const __m256 x0 = _mm256_loadu_ps(x + p);
     const __m256 x1 = _mm256_loadu_ps(x + p + 8);
     for (int r = 0; r < R; ++r) {
+      if constexpr (PF) _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p), _MM_HINT_T0);
       acc0[r] = _mm256_fmadd_ps(_mm256_loadu_ps(w + r * ldw + p), x0, acc0[r]);
       acc1[r] = _mm256_fmadd_ps(_mm256_loadu_ps(w + r * ldw + p + 8), x1, acc1[r]);
     }
@@ -330,6 +338,15 @@ inline void dot_rows_portable(const float* w, int64_t ldw, const float* x, int k
   }
 }
 
+// Rows shorter than this (attention heads: keys of 64-128 values) are read one at a time with
+// software prefetch, because the hardware prefetchers alone keep too few lines in flight; longer
+// rows (weights) four at a time, where they keep up. Measured with 2 threads, in one process, best
+// of 10 against the best bandwidth pass: a DeepMesh-sized level-0 single-query attention 51-60 GB/s
+// this way against 48-50 GB/s with four rows and no prefetch; a (5120, 1280) matrix-vector product
+// ~55 GB/s four rows at a time against ~48 GB/s one row with prefetch.
+constexpr int kShortRow = 512;
+constexpr int64_t kPrefetchBytes = 2048;  // how far ahead of the row being read
+
 // Rows per work chunk of the matrix-vector products: 64 rows of a 1280-wide f32 weight are 320 KB,
 // long enough to amortise taking a chunk, short enough that the chunks of a (1280..5120)-row
 // matrix balance over the threads.
@@ -342,20 +359,28 @@ constexpr int64_t kMinParallelGemm = 256 * 1024;        // m·n·k
 
 namespace detail {
 
-// Rows [0, n_rows) of w · x into out[0..n_rows).
+// Rows [0, n_rows) of w · x into out[0..n_rows). Prefetches may run past the last row: they
+// never fault.
 void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out) {
   const Isa isa = active_isa();
-  const int64_t r1 = n_rows;
   int64_t r = 0;
   if (isa == Isa::avx512) {
-    for (; r + 4 <= r1; r += 4) dot_rows_avx512<4>(w + r * ldw, ldw, x, k, out + r);
-    for (; r < r1; ++r) dot_rows_avx512<1>(w + r * ldw, ldw, x, k, out + r);
+    if (k < kShortRow) {
+      const int64_t ahead = std::max<int64_t>(1, kPrefetchBytes / (4 * int64_t(k))) * ldw;
+      for (; r < n_rows; ++r) dot_rows_avx512<1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
+    }
+    for (; r + 4 <= n_rows; r += 4) dot_rows_avx512<4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_avx512<1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
   } else if (isa == Isa::avx2) {
-    for (; r + 4 <= r1; r += 4) dot_rows_avx2<4>(w + r * ldw, ldw, x, k, out + r);
-    for (; r < r1; ++r) dot_rows_avx2<1>(w + r * ldw, ldw, x, k, out + r);
+    if (k < kShortRow) {
+      const int64_t ahead = std::max<int64_t>(1, kPrefetchBytes / (4 * int64_t(k))) * ldw;
+      for (; r < n_rows; ++r) dot_rows_avx2<1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
+    }
+    for (; r + 4 <= n_rows; r += 4) dot_rows_avx2<4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_avx2<1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
   } else {
-    for (; r + 4 <= r1; r += 4) dot_rows_portable<4>(w + r * ldw, ldw, x, k, out + r);
-    for (; r < r1; ++r) dot_rows_portable<1>(w + r * ldw, ldw, x, k, out + r);
+    for (; r + 4 <= n_rows; r += 4) dot_rows_portable<4>(w + r * ldw, ldw, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_portable<1>(w + r * ldw, ldw, x, k, out + r);
   }
 }
 

@@ -2,6 +2,7 @@
 
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <cstdio>
@@ -60,21 +61,69 @@ std::vector<int32_t> random_tokens(int n, int vocab, int bos, uint64_t seed) {
   return t;
 }
 
-// Times `steps` single-token steps continuing `session` (roofline fraction filled in later).
-Result<DecodeFigure> time_steps(Session& session, int steps, double weight_bytes, uint64_t seed) {
+// Memory a bandwidth pass may read between timed steps: the mapped model file when it is large
+// enough (BenchOptions::interleave_min_bytes) to stay out of the caches; nothing extra becomes
+// resident. Else none.
+struct BandwidthProbe {
+  const void* data = nullptr;
+  size_t bytes = 0;
+  int n_threads = 1;
+  explicit operator bool() const { return data != nullptr; }
+  double pass() const { return kernels::measure_read_bandwidth_of(data, bytes, n_threads); }
+};
+
+BandwidthProbe model_file_probe(const Weights& file, size_t min_bytes, int n_threads) {
+  const char* lo = nullptr;
+  const char* hi = nullptr;
+  for (const TensorView& t : file.tensors()) {
+    const char* p = static_cast<const char*>(t.data);
+    if (!lo || p < lo) lo = p;
+    if (!hi || p + t.n_bytes > hi) hi = p + t.n_bytes;
+  }
+  BandwidthProbe probe;
+  if (lo && size_t(hi - lo) >= min_bytes) probe = {lo, size_t(hi - lo), n_threads};
+  return probe;
+}
+
+// Times `steps` single-token steps continuing `session`, in rounds of kRoundSteps. The roofline
+// compares the best round with the best bandwidth pass of the whole run (best of N for both, as
+// STREAM reports): a shared machine's bandwidth drifts by tens of per cent within seconds, so
+// a mean step time against one bandwidth figure taken at another moment mixes the two noises.
+// With a probe, a bandwidth pass runs before the first round (after an unused one: the first
+// pass after a prefill is often far slower than the rest) and after each round.
+Result<DecodeFigure> time_steps(Session& session, int steps, double weight_bytes, uint64_t seed,
+                                const BandwidthProbe& probe) {
+  constexpr int kRoundSteps = 9;  // the hourglass stride (3 · 3): every round sees the same mix
   const ModelConfig& c = session.model().config();
   Rng rng(seed);
   DecodeFigure f;
   f.context = window_start(c.decoder, session.n_tokens()) > 0 ? session.n_tokens() - window_start(c.decoder, session.n_tokens()) + 1
                                                                   : session.n_tokens() + 1;
-  double kv = 0.0;
-  const double t0 = now_seconds(), c0 = cpu_seconds();
-  for (int i = 0; i < steps; ++i) {
-    MM_RETURN_IF_ERROR(session.step(static_cast<int32_t>(rng.below(uint64_t(c.decoder.vocab_size - 2)))).status());
-    kv += session.last_step_kv_bytes();
+  auto note_pass = [&f](double bw) {
+    f.bandwidth_min = f.bandwidth_min > 0 ? std::min(f.bandwidth_min, bw) : bw;
+    f.bandwidth_max = std::max(f.bandwidth_max, bw);
+  };
+  if (probe) {
+    probe.pass();
+    note_pass(probe.pass());
   }
-  const double dt = now_seconds() - t0;
-  f.cpu_share = (cpu_seconds() - c0) / (dt * session.n_threads());
+  double kv = 0.0, dt = 0.0, cpu = 0.0;
+  for (int done = 0; done < steps;) {
+    const int n = std::min(kRoundSteps, steps - done);
+    const double t0 = now_seconds(), c0 = cpu_seconds();
+    for (int i = 0; i < n; ++i) {
+      MM_RETURN_IF_ERROR(session.step(static_cast<int32_t>(rng.below(uint64_t(c.decoder.vocab_size - 2)))).status());
+      kv += session.last_step_kv_bytes();
+    }
+    const double round_seconds = now_seconds() - t0;
+    cpu += cpu_seconds() - c0;
+    dt += round_seconds;
+    done += n;
+    // A short last round does not count (noisier), unless it is the only one.
+    if (n == kRoundSteps || done == n) f.best_round_tokens_per_s = std::max(f.best_round_tokens_per_s, n / round_seconds);
+    if (probe) note_pass(probe.pass());
+  }
+  f.cpu_share = cpu / (dt * session.n_threads());
   f.tokens_per_s = steps / dt;
   f.bytes_per_token = weight_bytes + kv / steps;
   return f;
@@ -84,7 +133,10 @@ nlohmann::json figure_json(const DecodeFigure& f) {
   return {{"context", f.context},
           {"tokens_per_s", f.tokens_per_s},
           {"bytes_per_token", f.bytes_per_token},
+          {"best_round_tokens_per_s", f.best_round_tokens_per_s},
           {"roofline_fraction", f.roofline_fraction},
+          {"bandwidth_min_bytes_per_s", f.bandwidth_min},
+          {"bandwidth_max_bytes_per_s", f.bandwidth_max},
           {"cpu_share", f.cpu_share}};
 }
 
@@ -130,10 +182,12 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   r.encoder_seconds = now_seconds() - t0;
 
   MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads));
+  const BandwidthProbe probe = model_file_probe(loaded.file, o.interleave_min_bytes, o.n_threads);
+  r.bandwidth_interleaved = bool(probe);
   // Short context: from [BOS].
   const std::vector<int32_t> bos = {c.vocab.bos};
   MM_RETURN_IF_ERROR(session.begin(bos).status());
-  MM_ASSIGN_OR_RETURN(r.short_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 2));
+  MM_ASSIGN_OR_RETURN(r.short_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 2, probe));
 
   // Prefill of a rebuild-sized prompt, then decoding after it.
   const auto prompt = random_tokens(r.prefill_tokens, d.vocab_size, c.vocab.bos, 3);
@@ -144,14 +198,14 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   r.prefill_cpu_share = (cpu_seconds() - c0) / (r.prefill_seconds * o.n_threads);
   r.prefill_tokens_per_s = r.prefill_tokens / r.prefill_seconds;
   if (r.prefill_tokens + o.decode_steps <= d.window) {
-    MM_ASSIGN_OR_RETURN(r.mid_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 4));
+    MM_ASSIGN_OR_RETURN(r.mid_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 4, probe));
   }
 
   // Full window: prefill up to window − steps, then step to the window's end.
   if (o.full_window && d.window - o.decode_steps >= 1) {
     const auto long_prompt = random_tokens(d.window - o.decode_steps, d.vocab_size, c.vocab.bos, 5);
     MM_RETURN_IF_ERROR(session.begin(long_prompt).status());
-    MM_ASSIGN_OR_RETURN(r.full_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 6));
+    MM_ASSIGN_OR_RETURN(r.full_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 6, probe));
   }
 
   struct rusage ru {};
@@ -163,8 +217,9 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   r.load_average_end = load_average();
   // Last, so that its buffer does not count in the peak resident memory above.
   r.read_bandwidth = kernels::measure_read_bandwidth(size_t(o.bandwidth_gib * double(1 << 30)), o.n_threads);
+  for (DecodeFigure* f : {&r.short_ctx, &r.mid_ctx, &r.full_ctx}) r.read_bandwidth = std::max(r.read_bandwidth, f->bandwidth_max);
   for (DecodeFigure* f : {&r.short_ctx, &r.mid_ctx, &r.full_ctx}) {
-    if (f->context > 0) f->roofline_fraction = f->tokens_per_s * f->bytes_per_token / r.read_bandwidth;
+    if (f->context > 0) f->roofline_fraction = f->best_round_tokens_per_s * f->bytes_per_token / r.read_bandwidth;
   }
   return r;
 }
@@ -190,6 +245,7 @@ std::string BenchResult::to_json() const {
                       {"rss_anon_bytes", rss_anon_bytes},
                       {"model_file_bytes", model_file_bytes},
                       {"read_bandwidth_bytes_per_s", read_bandwidth},
+                      {"bandwidth_interleaved", bandwidth_interleaved},
                       {"weight_bytes_per_token", weight_bytes_per_token},
                       {"decode_short", figure_json(short_ctx)},
                       {"decode_mid", figure_json(mid_ctx)},
@@ -214,14 +270,21 @@ std::string BenchResult::to_table() const {
   std::snprintf(buf, sizeof(buf), "prefill (%d tokens)       %9.1f tokens/s (%.2f s, CPU share %.2f)\n", prefill_tokens,
                 prefill_tokens_per_s, prefill_seconds, prefill_cpu_share);
   s << buf;
-  s << "decode         context   tokens/s   MB/token   roofline tokens/s   fraction   CPU share\n";
+  s << "roofline: best round of 9 steps against the best bandwidth pass of the run";
+  s << (bandwidth_interleaved ? " (passes over the model file between rounds, and the one above)\n" : " (the one above)\n");
+  s << "decode         context   tokens/s   best round   MB/token   roofline tokens/s   fraction   CPU share   bandwidth GB/s\n";
   for (auto [name, f] : {std::pair<const char*, const DecodeFigure*>{"short", &short_ctx}, {"mid", &mid_ctx},
                          {"full window", &full_ctx}}) {
     if (f->context == 0) continue;
-    std::snprintf(buf, sizeof(buf), "  %-12s %7lld %10.2f %10.1f %19.2f %10.2f %11.2f\n", name,
-                  static_cast<long long>(f->context), f->tokens_per_s, f->bytes_per_token * 1e-6,
-                  read_bandwidth / f->bytes_per_token, f->roofline_fraction, f->cpu_share);
+    std::snprintf(buf, sizeof(buf), "  %-12s %7lld %10.2f %12.2f %10.1f %19.2f %10.2f %11.2f", name,
+                  static_cast<long long>(f->context), f->tokens_per_s, f->best_round_tokens_per_s,
+                  f->bytes_per_token * 1e-6, read_bandwidth / f->bytes_per_token, f->roofline_fraction, f->cpu_share);
     s << buf;
+    if (bandwidth_interleaved) {
+      std::snprintf(buf, sizeof(buf), "   %.1f-%.1f", f->bandwidth_min * 1e-9, f->bandwidth_max * 1e-9);
+      s << buf;
+    }
+    s << "\n";
   }
   std::snprintf(buf, sizeof(buf), "memory: peak RSS %.2f GiB (model file %.2f GiB; resident now: file-backed %.2f GiB, private %.2f GiB)\n",
                 peak_rss_bytes / 1073741824.0, model_file_bytes / 1073741824.0, rss_file_bytes / 1073741824.0,

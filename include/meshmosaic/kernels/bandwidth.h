@@ -4,10 +4,16 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 
 namespace mm::kernels {
 
 // Bytes per second; best of `reps` passes over a buffer of `bytes` (first touched in parallel).
 double measure_read_bandwidth(size_t bytes, int n_threads, int reps = 5);
+
+// The same over memory that already exists (e.g. a mapped model file: no extra resident memory);
+// whole 4 KiB blocks from the first 64-byte boundary of [data, data + bytes) are read. 0 when
+// that leaves nothing.
+double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, int reps = 1);
 
 }  // namespace mm::kernels

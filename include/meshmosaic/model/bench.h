@@ -17,13 +17,19 @@ struct BenchOptions {
   int n_points = 0;           // 0: the config's n_points
   bool full_window = true;    // also time decoding near the end of a full window (needs a long prefill)
   double bandwidth_gib = 2.0; // buffer of the bandwidth measurement
+  // Model files at least this large serve as the buffer of bandwidth passes between timed rounds
+  // (smaller ones would sit in the caches and measure those).
+  size_t interleave_min_bytes = size_t(1) << 30;
 };
 
 struct DecodeFigure {
   int64_t context = 0;          // attended level-0 tokens at the first timed step
-  double tokens_per_s = 0.0;
+  double tokens_per_s = 0.0;            // over all timed steps
+  double best_round_tokens_per_s = 0.0; // fastest round of 9 steps
   double bytes_per_token = 0.0;  // weights + KV cache + condition K/V read per token (average)
-  double roofline_fraction = 0.0;
+  double roofline_fraction = 0.0;       // best round · bytes per token / BenchResult::read_bandwidth
+  double bandwidth_min = 0.0;    // range of the bandwidth passes between the timed rounds (0: none)
+  double bandwidth_max = 0.0;
   double cpu_share = 0.0;        // process CPU time / (wall time · threads) while timing
 };
 
@@ -42,7 +48,11 @@ struct BenchResult {
   double prefill_tokens_per_s = 0.0;
   double prefill_cpu_share = 0.0;  // process CPU time / (wall time · threads) during the prefill
   DecodeFigure short_ctx, mid_ctx, full_ctx;  // full_ctx.context == 0 when skipped
-  double read_bandwidth = 0.0;   // bytes/s
+  double read_bandwidth = 0.0;   // bytes/s: best of the passes between rounds and of the measurement
+                                 // after all timings (own buffer of bandwidth_gib)
+  // true: bandwidth passes over the mapped model file ran between the timed rounds (files of at
+  // least interleave_min_bytes).
+  bool bandwidth_interleaved = false;
   double weight_bytes_per_token = 0.0;
   int64_t peak_rss_bytes = 0;
   int64_t rss_file_bytes = 0;    // resident pages of the mapped model file (shared, not copied)

@@ -1,0 +1,93 @@
+// run_bench on a tiny model: every figure is filled in and consistent (the roofline is the best
+// round against the best bandwidth of the run), with and without bandwidth passes between rounds.
+#include <gtest/gtest.h>
+
+#include <vector>
+
+#include "../mesh/test_util.h"
+#include "meshmosaic/kernels/bandwidth.h"
+#include "meshmosaic/model/bench.h"
+#include "meshmosaic/weights/writer.h"
+
+namespace mm {
+namespace {
+
+TEST(ReadBandwidth, OverExistingMemory) {
+  std::vector<float> buf(1 << 22, 1.0f);  // 16 MiB
+  EXPECT_GT(kernels::measure_read_bandwidth_of(buf.data(), buf.size() * sizeof(float), 2), 0.0);
+  // An unaligned start is rounded up, and less than one 4 KiB block after it reads nothing.
+  EXPECT_GT(kernels::measure_read_bandwidth_of(reinterpret_cast<const char*>(buf.data()) + 1, 1 << 20, 1), 0.0);
+  EXPECT_EQ(kernels::measure_read_bandwidth_of(buf.data(), 4095, 1), 0.0);
+  EXPECT_GT(kernels::measure_read_bandwidth(size_t(1) << 20, 2, 1), 0.0);
+}
+
+BenchOptions tiny_options(const std::string& path) {
+  BenchOptions o;
+  o.model_path = path;
+  o.n_threads = 2;
+  o.decode_steps = 18;  // whole rounds of 9: the best round is at least the mean
+  o.n_points = 256;
+  o.bandwidth_gib = 0.01;
+  return o;
+}
+
+void expect_filled(const BenchResult& r) {
+  EXPECT_GT(r.encoder_seconds, 0.0);
+  EXPECT_GT(r.prefill_tokens_per_s, 0.0);
+  EXPECT_GT(r.read_bandwidth, 0.0);
+  EXPECT_GT(r.peak_rss_bytes, 0);
+  for (const DecodeFigure* f : {&r.short_ctx, &r.mid_ctx, &r.full_ctx}) {
+    EXPECT_GT(f->context, 0);
+    EXPECT_GT(f->tokens_per_s, 0.0);
+    EXPECT_GE(f->best_round_tokens_per_s, f->tokens_per_s * (1 - 1e-9));
+    EXPECT_GT(f->bytes_per_token, r.weight_bytes_per_token);  // the KV cache is read too
+    // Best round against the best bandwidth seen anywhere in the run.
+    EXPECT_NEAR(f->roofline_fraction, f->best_round_tokens_per_s * f->bytes_per_token / r.read_bandwidth, 1e-9);
+    EXPECT_GE(r.read_bandwidth, f->bandwidth_max);
+  }
+  EXPECT_LT(r.short_ctx.context, r.mid_ctx.context);
+  EXPECT_LT(r.mid_ctx.context, r.full_ctx.context);
+}
+
+TEST(Bench, FiguresOfATinyModel) {
+  testing_util::TempDir dir;
+  const std::string path = dir.file("tiny.mmw");
+  ASSERT_TRUE(write_random_weights(path, *preset_config("tiny"), RandomInit{1}, DType::f32, "{}").ok());
+
+  auto plain = run_bench(tiny_options(path));
+  ASSERT_TRUE(plain.ok()) << plain.status().message();
+  expect_filled(*plain);
+  EXPECT_FALSE(plain->bandwidth_interleaved);  // far below 1 GiB
+  EXPECT_EQ(plain->short_ctx.bandwidth_max, 0.0);
+
+  BenchOptions o = tiny_options(path);
+  o.interleave_min_bytes = 0;
+  auto interleaved = run_bench(o);
+  ASSERT_TRUE(interleaved.ok()) << interleaved.status().message();
+  expect_filled(*interleaved);
+  EXPECT_TRUE(interleaved->bandwidth_interleaved);
+  for (const DecodeFigure* f : {&interleaved->short_ctx, &interleaved->mid_ctx, &interleaved->full_ctx}) {
+    EXPECT_GT(f->bandwidth_min, 0.0);
+    EXPECT_LE(f->bandwidth_min, f->bandwidth_max);
+  }
+  EXPECT_NE(interleaved->to_table().find("passes over the model file"), std::string::npos);
+}
+
+TEST(Bench, OptionErrors) {
+  testing_util::TempDir dir;
+  const std::string path = dir.file("tiny.mmw");
+  ASSERT_TRUE(write_random_weights(path, *preset_config("tiny"), RandomInit{1}, DType::f32, "{}").ok());
+  BenchOptions o = tiny_options(path);
+  o.decode_steps = 0;
+  EXPECT_FALSE(run_bench(o).ok());
+  o = tiny_options(path);
+  o.prefill_tokens = 1 << 20;
+  EXPECT_FALSE(run_bench(o).ok());
+  o = tiny_options(dir.file("missing.mmw"));
+  auto missing = run_bench(o);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.status().message().find("missing.mmw"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace mm
