@@ -259,7 +259,7 @@ void gemm_serial(BLayout layout, const float* a, int64_t lda, const float* b, in
 
 // R dot products w(r, :) · x. Per row: two accumulators over 32-wide steps, then a 16-wide step,
 // then a masked tail; the order is the same for every R (so results do not depend on R).
-// With PF, `ahead` (the same columns PF-many bytes further on) is prefetched as w is read.
+// With PF, `ahead` (the same rows some way further down) is prefetched as w is read.
 template <int R, bool PF>
 MM_TARGET_AVX512 inline void dot_rows_avx512(const float* w, int64_t ldw, const float* ahead, const float* x, int k,
                                              float* out) {
