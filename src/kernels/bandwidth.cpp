@@ -29,7 +29,12 @@ MM_TARGET_AVX512 uint32_t sum_avx512(const int32_t* p, size_t n) {
   }
   a0 = _mm512_add_epi32(_mm512_add_epi32(_mm512_add_epi32(a0, a1), _mm512_add_epi32(a2, a3)),
                         _mm512_add_epi32(_mm512_add_epi32(a4, a5), _mm512_add_epi32(a6, a7)));
-  return static_cast<uint32_t>(_mm512_reduce_add_epi32(a0));
+  // Lane sum in unsigned arithmetic (_mm512_reduce_add_epi32 adds as signed int: overflow is UB).
+  alignas(64) uint32_t lanes[16];
+  _mm512_store_si512(lanes, a0);
+  uint32_t t = 0;
+  for (uint32_t v : lanes) t += v;
+  return t;
 }
 
 MM_TARGET_AVX2 uint32_t sum_avx2(const int32_t* p, size_t n) {
