@@ -363,17 +363,16 @@ namespace detail {
 // never fault.
 void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out) {
   const Isa isa = active_isa();
+  const int64_t ahead = std::max<int64_t>(1, kPrefetchBytes / (4 * int64_t(std::max(k, 1)))) * ldw;  // short rows
   int64_t r = 0;
   if (isa == Isa::avx512) {
     if (k < kShortRow) {
-      const int64_t ahead = std::max<int64_t>(1, kPrefetchBytes / (4 * int64_t(k))) * ldw;
       for (; r < n_rows; ++r) dot_rows_avx512<1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
     }
     for (; r + 4 <= n_rows; r += 4) dot_rows_avx512<4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
     for (; r < n_rows; ++r) dot_rows_avx512<1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
   } else if (isa == Isa::avx2) {
     if (k < kShortRow) {
-      const int64_t ahead = std::max<int64_t>(1, kPrefetchBytes / (4 * int64_t(k))) * ldw;
       for (; r < n_rows; ++r) dot_rows_avx2<1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
     }
     for (; r + 4 <= n_rows; r += 4) dot_rows_avx2<4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
