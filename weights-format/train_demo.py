@@ -530,8 +530,8 @@ def parse_args(argv):
     p.add_argument("--stop-step", type=int, default=0,
                    help="save the state and stop after this step (schedule unchanged): the model at that step")
     args = p.parse_args(argv)
-    if (args.resume or args.pause_after > 0) and not args.state:
-        p.error("--resume and --pause-after need --state FILE")
+    if (args.resume or args.pause_after > 0 or args.stop_step > 0) and not args.state:
+        p.error("--resume, --pause-after and --stop-step need --state FILE")
     if args.patch_faces <= 0:
         args.patch_faces = max(1, round(2000 * args.window / 9000))
     if args.width % args.head_size or args.encoder_width % 32 or args.window % 18:

@@ -88,6 +88,8 @@ def main():
         check(code != 0 and "saved with other options" in log, "resuming with another --lr is refused:\n" + log)
         code, log = train("--out", c, "--steps", "6", "--resume")
         check(code != 0 and "--state" in log, "--resume without --state is a usage error")
+        code, log = train("--out", c, "--steps", "6", "--stop-step", "3")
+        check(code != 0 and "--state" in log, "--stop-step without --state is a usage error")
     if FAILURES:
         print("%d failure(s)" % len(FAILURES))
         sys.exit(1)
