@@ -241,11 +241,13 @@ def read_trainset(path):
     return samples
 
 
-def make_samples(tool, shapes, draws, seed, points, patch_faces, max_boundary_faces):
+def make_samples(tool, shapes, draws, seed, args, segment="random"):
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "chunk.bin")
-        cmd = [tool, *shapes, "--draws", str(draws), "--seed", str(seed), "--points", str(points),
-               "--patch-faces", str(patch_faces), "--max-boundary-faces", str(max_boundary_faces), "--out", out, "-q"]
+        cmd = [tool, *shapes, "--segment", segment, "--draws", str(draws), "--seed", str(seed), "--points", str(args.points),
+               "--patch-faces", str(args.patch_faces), "--max-boundary-faces", str(args.max_boundary_faces), "--out", out, "-q"]
+        if args.oracle_boundary:
+            cmd.append("--oracle-boundary")
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise SystemExit("%s: error: %s" % (TOOL, r.stderr.strip() or "meshmosaic-trainset failed"))
@@ -384,13 +386,22 @@ def train(args):
 
     shapes = [os.path.join(ROOT, s) if not os.path.isabs(s) else s for s in args.shapes]
     heldout = [os.path.join(ROOT, s) for s in HELDOUT_SHAPES]
-    eval_train = make_samples(trainset_tool, shapes, 1, 10**6 + args.seed, args.points, args.patch_faces,
-                              args.max_boundary_faces)
-    eval_held = make_samples(trainset_tool, heldout, 1, 10**6 + args.seed, args.points, args.patch_faces,
-                             args.max_boundary_faces)
+    eval_train = make_samples(trainset_tool, shapes, 1, 10**6 + args.seed, args)
+    eval_held = make_samples(trainset_tool, heldout, 1, 10**6 + args.seed, args)
     eval_rng = random.Random(0)
     eval_train = eval_rng.sample(eval_train, min(args.eval_samples, len(eval_train)))
     eval_held = eval_rng.sample(eval_held, min(args.eval_samples, len(eval_held)))
+    eval_auto = []
+    if args.auto_draws > 0:  # the patches inference cuts by default, with clouds never trained on
+        eval_auto = make_samples(trainset_tool, shapes, 1, 10**6 + args.seed, args, "auto")
+        eval_auto = eval_rng.sample(eval_auto, min(args.eval_samples, len(eval_auto)))
+
+    def eval_line():
+        line = "train-shapes %.4f  held-out %.4f" % (evaluate(model, eval_train, random.Random(1)),
+                                                    evaluate(model, eval_held, random.Random(1)))
+        if eval_auto:
+            line += "  train-auto %.4f" % evaluate(model, eval_auto, random.Random(1))
+        return line
 
     params = [p for p in model.parameters()]
     opt = torch.optim.AdamW(params, lr=args.lr, betas=(0.9, 0.95), weight_decay=0.01)
@@ -423,8 +434,10 @@ def train(args):
     pause_at = time.time() + 60 * args.pause_after if args.pause_after > 0 else None
     while step < args.steps and (deadline is None or time.time() < deadline):
         if not pool:
-            pool = make_samples(trainset_tool, shapes, args.draws, args.seed * 1000 + chunk_id, args.points,
-                                args.patch_faces, args.max_boundary_faces)
+            pool = make_samples(trainset_tool, shapes, args.draws, args.seed * 1000 + chunk_id, args)
+            if args.auto_draws > 0:
+                pool += make_samples(trainset_tool, shapes, args.auto_draws, 2**32 + args.seed * 1000 + chunk_id, args,
+                                     "auto")
             rng.shuffle(pool)
             chunk_id += 1
         # Linear warm-up, then cosine to a tenth over the step or time budget, whichever ends first.
@@ -453,9 +466,7 @@ def train(args):
             say("step %d  t %.0fs  cpu %.0fs  loss %.4f  ema %.4f  tokens %d  lr %.2e" %
                 (step, time.time() - t0, time.process_time() - cpu0, per_token, running, count, lr))
         if step % args.eval_every == 0:
-            say("eval step %d  t %.0fs  train-shapes %.4f  held-out %.4f" %
-                (step, time.time() - t0, evaluate(model, eval_train, random.Random(1)),
-                 evaluate(model, eval_held, random.Random(1))))
+            say("eval step %d  t %.0fs  %s" % (step, time.time() - t0, eval_line()))
         if step % args.save_every == 0:
             write_model(model, args.out, dict(provenance, steps=step))
             save_state()
@@ -466,8 +477,8 @@ def train(args):
             return
     final_train = evaluate(model, eval_train, random.Random(1))
     final_held = evaluate(model, eval_held, random.Random(1))
-    say("final step %d  t %.0fs  ema %.4f  eval train-shapes %.4f  held-out %.4f" %
-        (step, time.time() - t0, running if running is not None else float("nan"), final_train, final_held))
+    say("final step %d  t %.0fs  ema %.4f  eval %s" %
+        (step, time.time() - t0, running if running is not None else float("nan"), eval_line()))
     write_model(model, args.out, dict(provenance, steps=step, eval_loss_train=round(final_train, 4),
                                       eval_loss_heldout=round(final_held, 4)), dtype=args.dtype)
     save_state()
@@ -505,7 +516,13 @@ def parse_args(argv):
     p.add_argument("--window", type=int, default=1512, help="multiple of 18 (slide = window / 2)")
     p.add_argument("--patch-faces", type=int, default=0, help="0: 2000 * window / 9000")
     p.add_argument("--max-boundary-faces", type=int, default=512)
-    p.add_argument("--draws", type=int, default=4, help="segmentations per shape and data chunk")
+    p.add_argument("--draws", type=int, default=4, help="random segmentations per shape and data chunk")
+    p.add_argument("--auto-draws", type=int, default=0,
+                   help="also this many copies per shape and chunk of the automatic segmentation (the one "
+                        "inference uses by default; each copy with fresh point clouds)")
+    p.add_argument("--oracle-boundary", action="store_true",
+                   help="boundary tokens from the oracle's assembly of the earlier patches (what inference sees "
+                        "after a perfect generation) instead of their input faces")
     p.add_argument("--batch", type=int, default=4, help="samples per optimizer step")
     p.add_argument("--steps", type=int, default=10**9)
     p.add_argument("--minutes", type=float, default=0, help="stop after this much wall time (0: no limit)")

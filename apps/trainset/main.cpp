@@ -14,12 +14,15 @@ int main(int argc, char** argv) {
   constexpr const char* tool = "meshmosaic-trainset";
   mm::TrainsetOptions o;
   std::string up = "y";
+  std::string segment = "random";
   bool quiet = false;
-  CLI::App app{"meshmosaic-trainset: per-patch training samples (random segmentation, BFS order, boundary "
+  CLI::App app{"meshmosaic-trainset: per-patch training samples (segmentation, BFS order, boundary "
                "tokens, target tokens, point clouds), tokenized and packed as inference does"};
   app.add_option("inputs", o.inputs, "input meshes (.obj .ply .off .stl .drc)")->required();
   app.add_option("--out", o.out, "training file to write (.bin)")->required();
-  app.add_option("--draws", o.draws, "random segmentations per input")->capture_default_str();
+  app.add_option("--draws", o.draws, "segmentations per input (each with its own seed)")->capture_default_str();
+  app.add_option("--segment", segment, "random (the recipe), or auto | components | none: as inference cuts")
+      ->capture_default_str();
   app.add_option("--seed", o.seed, "random seed")->capture_default_str();
   app.add_option("--points", o.training.n_points, "points per cloud (0 = no clouds)")->capture_default_str();
   app.add_option("--patch-faces", o.training.patch_faces,
@@ -31,6 +34,9 @@ int main(int argc, char** argv) {
                  "boundary faces lie within this fraction of the bounding-box diagonal")
       ->capture_default_str();
   app.add_option("--up", up, "up axis for the patch order: x, y or z")->capture_default_str();
+  app.add_flag("--oracle-boundary", o.training.oracle_boundary,
+               "boundary from the oracle's assembly of the earlier patches (requantized on their own grids, "
+               "glued), as a perfect generation leaves it, instead of their input faces");
   app.add_flag("--global-in-patch-frame", o.training.global_in_patch_frame,
                "global cloud in the local frame (models with global_frame: patch)");
   app.add_flag("--quiet,-q", quiet, "print nothing but errors");
@@ -39,6 +45,9 @@ int main(int argc, char** argv) {
   const mm::Result<int> up_axis = mm::parse_up_axis(up);
   if (!up_axis.ok()) return mm::report_error(tool, up_axis.status());
   o.training.up_axis = *up_axis;
+  const mm::Result<mm::SegmentOptions> segment_mode = mm::parse_segment_mode(segment);
+  if (!segment_mode.ok()) return mm::report_error(tool, segment_mode.status());
+  o.training.segment = segment_mode->mode;
   const auto summary = mm::write_trainset(o);
   if (!summary.ok()) return mm::report_error(tool, summary.status());
   if (!quiet)

@@ -1,16 +1,22 @@
 // Per-patch preparation shared by inference (run.cpp) and training-sample generation
 // (training.cpp): the boundary condition, the local frame, the boundary tokens, the point
-// clouds and their packing. One implementation, so training data is tokenized and packed exactly
-// as the model sees it at inference. Internal to src/pipeline.
+// clouds and their packing, and the decoding and gluing of a patch's tokens. One implementation,
+// so training data is tokenized and packed exactly as the model sees it at inference.
+// Internal to src/pipeline.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/mesh.h"
 #include "meshmosaic/mesh/preprocess.h"
+#include "meshmosaic/pipeline/assemble.h"
 #include "meshmosaic/pipeline/boundary.h"
+#include "meshmosaic/pipeline/order.h"
+#include "meshmosaic/tokenizer/detokenizer.h"
+#include "meshmosaic/tokenizer/quantize.h"
 #include "meshmosaic/tokenizer/serializer.h"
 #include "meshmosaic/tokenizer/vocab.h"
 
@@ -88,6 +94,50 @@ inline PatchFrame prepare_patch_frame(const Mesh& generated, const Mesh& input, 
     if (tokens.ok()) pf.boundary_tokens = std::move(tokens->serialization.tokens);
   }
   return pf;
+}
+
+// Glue translation: how far the boundary moves when seen on this patch's grid, on average.
+inline Vec3 glue_displacement(const PatchFrame& frame) {
+  Vec3 displacement = Vec3::Zero();
+  if (frame.boundary_local.vertices.empty()) return displacement;
+  for (const Vec3& v : frame.boundary_local.vertices) {
+    const Vec3 quantized = undiscretize(discretize(v));
+    displacement += frame.to_local.invert(v) - frame.to_local.invert(quantized);
+  }
+  return displacement / static_cast<double>(frame.boundary_local.vertices.size());
+}
+
+// A patch's tokens -> its faces in the local frame. A broken tail loses only its incomplete fan;
+// orientation is left to the assembler, which orients patches against their neighbours.
+inline PostprocessedMesh decode_patch_tokens(const std::vector<Token>& tokens, bool stream_terminated, bool swap_xz) {
+  DetokenizeOptions detokenize_options;
+  detokenize_options.stream_terminated = stream_terminated;
+  const Detokenized raw = detokenize(tokens, detokenize_options);
+  const Mesh soup = raw.soup();
+  Mesh complete;
+  for (size_t f = 0; f < raw.n_faces(); ++f) {
+    if (!raw.face_complete[f]) continue;
+    const int32_t base = static_cast<int32_t>(complete.vertices.size());
+    for (int c = 0; c < 3; ++c) complete.vertices.push_back(soup.vertices[soup.faces[f][c]]);
+    complete.faces.push_back({base, base + 1, base + 2});
+  }
+  PostprocessOptions post;
+  post.swap_xz = swap_xz;
+  post.fix_orientation = false;
+  return postprocess_decoded(complete, post);
+}
+
+// Adds a decoded patch (`generated`, already mapped back to the shape frame) to the assembly.
+// Seams exist only with patches that share an input edge with this one: all their faces are
+// candidates, whatever the boundary condition selected.
+inline AssembleReport assemble_patch(Assembler& assembler, const Mesh& generated, const PatchInfo& patch, int32_t id,
+                                     const SimilarityTransform& to_local, const Vec3& displacement) {
+  std::vector<int32_t> seam_faces;
+  for (size_t f = 0; f < assembler.face_patch().size(); ++f)
+    if (std::binary_search(patch.neighbours.begin(), patch.neighbours.end(), assembler.face_patch()[f]))
+      seam_faces.push_back(static_cast<int32_t>(f));
+  const double grid_extent = 2.0 / vocab::quant_levels;  // one cell of [-1, 1] at 512 levels
+  return assembler.add_patch(generated, id, seam_faces, grid_extent / to_local.scale, displacement);
 }
 
 }  // namespace mm::patch_frame

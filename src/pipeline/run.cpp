@@ -248,7 +248,6 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   report.sample_seconds += seconds_since(stage);
 
   const double margin = o.boundary_margin * bounding_box(mesh).diagonal();
-  const double grid_extent = 2.0 / vocab::quant_levels;  // one cell of [-1, 1] at 512 levels
   Assembler assembler;
   size_t tokens_total = 0;
   for (size_t step = 0; step < order.size(); ++step) {
@@ -279,15 +278,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     request.max_tokens = o.max_patch_tokens;
     request.interrupt = o.interrupt;
     request.boundary_tokens = frame.boundary_tokens;
-    Vec3 displacement = Vec3::Zero();
-    if (!frame.boundary.empty()) {
-      // Glue: how far the boundary moves when seen on this patch's grid, on average.
-      for (const Vec3& v : frame.boundary_local.vertices) {
-        const Vec3 quantized = undiscretize(discretize(v));
-        displacement += to_local.invert(v) - to_local.invert(quantized);
-      }
-      displacement /= static_cast<double>(frame.boundary_local.vertices.size());
-    }
+    const Vec3 displacement = patch_frame::glue_displacement(frame);
     if (n_points > 0) {
       MM_ASSIGN_OR_RETURN(const SurfaceSamples local,
                           sample_surface(mesh, n_points, derive_seed(o.seed, seed_local_points, id), &patch.faces));
@@ -307,22 +298,8 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
       request.seed = derive_seed(o.seed, seed_sampling, id, attempt);
       MM_ASSIGN_OR_RETURN(result, generator->generate(request));
       if (result.stop == StopReason::interrupted) return Status(ErrorCode::interrupted, "interrupted");
-      DetokenizeOptions detokenize_options;
-      detokenize_options.stream_terminated = result.stop == StopReason::eos;
-      const Detokenized raw = detokenize(result.tokens, detokenize_options);
-      // A broken tail loses only its incomplete fan.
-      Mesh soup = raw.soup();
-      Mesh complete;
-      for (size_t f = 0; f < raw.n_faces(); ++f) {
-        if (!raw.face_complete[f]) continue;
-        const int32_t base = static_cast<int32_t>(complete.vertices.size());
-        for (int c = 0; c < 3; ++c) complete.vertices.push_back(soup.vertices[soup.faces[f][c]]);
-        complete.faces.push_back({base, base + 1, base + 2});
-      }
-      PostprocessOptions post;
-      post.swap_xz = generator->decode_swaps_xz();
-      post.fix_orientation = false;  // the assembler orients patches against their neighbours
-      decoded = postprocess_decoded(complete, post);
+      decoded = patch_frame::decode_patch_tokens(result.tokens, result.stop == StopReason::eos,
+                                                 generator->decode_swaps_xz());
       if (!decoded.mesh.faces.empty()) break;
       result.stop = StopReason::decode_failure;
     }
@@ -338,14 +315,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     stage = Clock::now();
     Mesh generated = decoded.mesh;
     for (Vec3& v : generated.vertices) v = to_local.invert(v);
-    // Seams exist only with patches that share an input edge with this one: all their faces are
-    // candidates, whatever the boundary condition selected.
-    std::vector<int32_t> seam_faces;
-    for (size_t f = 0; f < assembler.face_patch().size(); ++f)
-      if (std::binary_search(patch.neighbours.begin(), patch.neighbours.end(), assembler.face_patch()[f]))
-        seam_faces.push_back(static_cast<int32_t>(f));
-    const AssembleReport added =
-        assembler.add_patch(generated, id, seam_faces, grid_extent / to_local.scale, displacement);
+    const AssembleReport added = patch_frame::assemble_patch(assembler, generated, patch, id, to_local, displacement);
     for (int a = 0; a < 3; ++a) pr.displacement[a] = displacement[a] / to_shape.scale;
     pr.output_faces = added.added_faces;
     pr.merged_vertices = added.merged_vertices;

@@ -27,6 +27,7 @@ Status validate(const TrainingOptions& o) {
   if (!(o.boundary_margin >= 0) || !std::isfinite(o.boundary_margin))
     return usage_error("--boundary-margin must be a non-negative number");
   if (o.up_axis < 0 || o.up_axis > 2) return usage_error("--up must be x, y or z");
+  if (o.segment == SegmentMode::labels) return usage_error("--segment labels:FILE is not supported for training samples");
   return {};
 }
 
@@ -65,7 +66,7 @@ Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const Training
   apply_transform(mesh, normalization_transform(bounding_box(mesh), 0.95));
 
   SegmentOptions segment_options;
-  segment_options.mode = SegmentMode::random;
+  segment_options.mode = o.segment;
   segment_options.patch_faces = o.patch_faces;
   segment_options.seed = seed;
   MM_ASSIGN_OR_RETURN(Segmentation segmentation, segment_mesh(mesh, segment_options));
@@ -85,25 +86,35 @@ Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const Training
   boundary_options.margin = o.boundary_margin * bounding_box(mesh).diagonal();
 
   // Ground truth stands in for generated faces: the input faces of the patches before this one,
-  // in the shape frame, as one mesh; earlier_faces maps its faces back to the input's.
+  // in the shape frame, as one mesh (earlier_faces maps its faces back to the input's), or the
+  // oracle's assembly of their target tokens.
   std::vector<int32_t> earlier_faces;
+  Assembler oracle_assembly;
   for (size_t step = 0; step < draw.order.size(); ++step) {
     const int32_t id = draw.order[step];
     const PatchInfo& patch = patches[id];
-    const Mesh earlier = patch_frame::extract_faces(mesh, earlier_faces);
+    const Mesh earlier = o.oracle_boundary ? oracle_assembly.mesh() : patch_frame::extract_faces(mesh, earlier_faces);
     const patch_frame::PatchFrame frame = patch_frame::prepare_patch_frame(earlier, mesh, patch.faces, boundary_options);
 
     TrainingPatch tp;
     tp.patch_id = id;
     tp.order_index = static_cast<int32_t>(step);
     tp.input_faces = patch.faces;
-    tp.boundary_faces.reserve(frame.boundary.size());
-    for (int32_t f : frame.boundary) tp.boundary_faces.push_back(earlier_faces[f]);
+    for (int32_t f : frame.boundary) {
+      tp.boundary_faces.push_back(o.oracle_boundary ? f : earlier_faces[f]);
+      tp.boundary_patches.push_back(o.oracle_boundary ? oracle_assembly.face_patch()[f] : draw.labels[earlier_faces[f]]);
+    }
     tp.to_local = frame.to_local;
     tp.boundary_tokens = frame.boundary_tokens;
     // Exactly the oracle's tokens: what a perfect model would generate for this patch.
     MM_ASSIGN_OR_RETURN(Tokenization target, tokenize(frame.patch_local, TokenizeMode::in_frame));
     tp.target_tokens = std::move(target.serialization.tokens);
+    if (o.oracle_boundary) {  // as run_meshmosaic assembles the oracle's answer
+      Mesh generated = patch_frame::decode_patch_tokens(tp.target_tokens, true, false).mesh;
+      for (Vec3& v : generated.vertices) v = frame.to_local.invert(v);
+      patch_frame::assemble_patch(oracle_assembly, generated, patch, id, frame.to_local,
+                                  patch_frame::glue_displacement(frame));
+    }
     if (o.n_points > 0) {
       MM_ASSIGN_OR_RETURN(const SurfaceSamples local,
                           sample_surface(mesh, o.n_points, derive_seed(seed, patch_frame::seed_local_points, id), &patch.faces));

@@ -190,6 +190,24 @@ TEST(WeightsCli, ConvertErrorsLeaveNoFile) {
   EXPECT_EQ(run("meshmosaic-weights verify -q " + out, dir).exit_code, 0);
 }
 
+TEST(TrainsetCli, SegmentationsOracleBoundaryAndErrors) {
+  TempDir dir;
+  const std::string boat = testing_util::data_path("boat.obj"), out = dir.file("set.bin");
+  const std::string common = "meshmosaic-trainset " + boat + " --points 16 --patch-faces 40 -q --out ";
+  for (const char* extra : {"", " --segment auto", " --segment auto --oracle-boundary"}) {
+    const RunResult r = run(common + dir.file("ok.bin") + extra, dir);
+    EXPECT_EQ(r.exit_code, 0) << extra << ": " << r.err;
+    EXPECT_GT(testing_util::read_bytes(dir.file("ok.bin")).size(), 32u) << extra;
+  }
+  for (const char* bad : {" --segment labels:x.txt", " --segment sideways"}) {
+    const RunResult r = run(common + out + bad, dir);
+    EXPECT_EQ(r.exit_code, 1) << bad << ": " << r.err;
+    EXPECT_EQ(count_lines(r.err), 1u) << bad << ": " << r.err;
+    EXPECT_NE(r.err.find("segment"), std::string::npos) << bad << ": " << r.err;
+    EXPECT_FALSE(std::filesystem::exists(out)) << bad;
+  }
+}
+
 struct CliCase {
   const char* name;
   std::string args;     // after "meshmosaic "

@@ -91,26 +91,36 @@ TEST(Training, TargetTokensDecodeBackToThePatch) {
 }
 
 TEST(Training, BoundaryOnlyFromEarlierPatches) {
-  for (const char* name : {"spot.obj", "bunny.obj", "suzanne.obj"}) {
-    TrainingOptions o = small_options();
-    o.max_boundary_faces = 40;
-    auto draw = make_training_draw(load(name), 9, o);
-    ASSERT_TRUE(draw.ok()) << draw.status().message();
-    std::map<int32_t, int32_t> position;  // patch id -> BFS position
-    for (size_t i = 0; i < draw->order.size(); ++i) position[draw->order[i]] = static_cast<int32_t>(i);
-    size_t with_boundary = 0;
-    for (const TrainingPatch& p : draw->patches) {
-      EXPECT_EQ(position[p.patch_id], p.order_index);
-      if (p.order_index == 0) {
-        EXPECT_TRUE(p.boundary_faces.empty());
+  for (const char* name : {"spot.obj", "bunny.obj", "suzanne.obj", "teapot.obj"}) {
+    for (bool oracle_boundary : {false, true}) {
+      SCOPED_TRACE(oracle_boundary ? "oracle boundary" : "input boundary");
+      TrainingOptions o = small_options();
+      o.max_boundary_faces = 40;
+      o.oracle_boundary = oracle_boundary;
+      auto draw = make_training_draw(load(name), 9, o);
+      ASSERT_TRUE(draw.ok()) << draw.status().message();
+      std::map<int32_t, int32_t> position;  // patch id -> BFS position
+      for (size_t i = 0; i < draw->order.size(); ++i) position[draw->order[i]] = static_cast<int32_t>(i);
+      size_t with_boundary = 0;
+      for (const TrainingPatch& p : draw->patches) {
+        EXPECT_EQ(position[p.patch_id], p.order_index);
+        if (p.order_index == 0) {
+          EXPECT_TRUE(p.boundary_faces.empty());
+        }
+        EXPECT_LE(p.boundary_faces.size(), 40u);
+        EXPECT_EQ(p.boundary_faces.empty(), p.boundary_tokens.empty());
+        ASSERT_EQ(p.boundary_patches.size(), p.boundary_faces.size());
+        for (size_t i = 0; i < p.boundary_faces.size(); ++i) {
+          EXPECT_LT(position[p.boundary_patches[i]], p.order_index) << name;
+          if (!oracle_boundary) {
+            EXPECT_EQ(p.boundary_patches[i], draw->labels[p.boundary_faces[i]]);
+          }
+        }
+        with_boundary += !p.boundary_faces.empty();
       }
-      EXPECT_LE(p.boundary_faces.size(), 40u);
-      EXPECT_EQ(p.boundary_faces.empty(), p.boundary_tokens.empty());
-      for (int32_t f : p.boundary_faces) EXPECT_LT(position[draw->labels[f]], p.order_index) << name;
-      with_boundary += !p.boundary_faces.empty();
+      // BFS order: every patch of a connected shape but the first touches an earlier one.
+      EXPECT_GE(with_boundary + 3, draw->patches.size()) << name;
     }
-    // BFS order: every patch of a connected shape but the first touches an earlier one.
-    EXPECT_GE(with_boundary + 3, draw->patches.size()) << name;
   }
 }
 
@@ -181,7 +191,9 @@ class RecordingGenerator final : public PatchGenerator {
   std::vector<std::vector<Token>>* oracle_tokens_;
 };
 
-TEST(Training, MatchesWhatInferenceFeedsTheModel) {
+// Runs inference with a recording generator and makes the training draw of the same seed.
+void expect_matches_inference(const char* segment, SegmentMode mode, bool oracle_boundary = false) {
+  SCOPED_TRACE(std::string(segment) + (oracle_boundary ? ", oracle boundary" : ""));
   testing_util::TempDir dir;
   std::vector<PatchRequest> log;
   std::vector<std::vector<Token>> oracle_tokens;  // the tokens each call answered
@@ -189,7 +201,7 @@ TEST(Training, MatchesWhatInferenceFeedsTheModel) {
   o.input_path = testing_util::data_path("spot.obj");
   o.output_path = dir.file("out.obj");
   o.model_path = "recorder";
-  o.segment = "random";
+  o.segment = segment;
   o.patch_faces = 300;
   o.seed = 21;
   o.retries = 0;
@@ -198,7 +210,10 @@ TEST(Training, MatchesWhatInferenceFeedsTheModel) {
     return std::unique_ptr<PatchGenerator>(std::make_unique<RecordingGenerator>(&log, &oracle_tokens));
   });
   ASSERT_TRUE(report.ok()) << report.status().message();
-  auto draw = make_training_draw(load("spot.obj"), 21, small_options());
+  TrainingOptions training = small_options();
+  training.segment = mode;
+  training.oracle_boundary = oracle_boundary;
+  auto draw = make_training_draw(load("spot.obj"), 21, training);
   ASSERT_TRUE(draw.ok());
   ASSERT_EQ(draw->patches.size(), log.size());
   ASSERT_EQ(report->patches.size(), log.size());
@@ -215,6 +230,47 @@ TEST(Training, MatchesWhatInferenceFeedsTheModel) {
   EXPECT_TRUE(log[0].boundary_tokens.empty());
   EXPECT_EQ(log[0].local_points, draw->patches[0].local_points);
   EXPECT_EQ(oracle_tokens[0], draw->patches[0].target_tokens);
+  if (!oracle_boundary) {
+    // The input faces are not what inference conditions on: some later boundary differs.
+    size_t differ = 0;
+    for (size_t i = 1; i < log.size(); ++i) differ += log[i].boundary_tokens != draw->patches[i].boundary_tokens;
+    EXPECT_GT(differ, 0u);
+    return;
+  }
+  // With the oracle's assembly as boundary source, every patch sees what the oracle run saw.
+  size_t with_boundary = 0;
+  for (size_t i = 0; i < log.size(); ++i) {
+    const TrainingPatch& p = draw->patches[i];
+    EXPECT_EQ(log[i].boundary_tokens, p.boundary_tokens) << "patch " << i;
+    EXPECT_EQ(log[i].local_points, p.local_points) << "patch " << i;
+    EXPECT_EQ(oracle_tokens[i], p.target_tokens) << "patch " << i;
+    EXPECT_EQ(report->patches[i].boundary_faces, p.boundary_faces.size()) << "patch " << i;
+    with_boundary += !p.boundary_tokens.empty();
+  }
+  EXPECT_GT(with_boundary, log.size() / 2);
+}
+
+TEST(Training, MatchesWhatInferenceFeedsTheModel) {
+  expect_matches_inference("random", SegmentMode::random);
+  expect_matches_inference("random", SegmentMode::random, true);
+  expect_matches_inference("auto", SegmentMode::automatic, true);
+}
+
+// The default inference segmentation: the same patches whatever the seed; only the clouds change.
+TEST(Training, AutomaticSegmentationAsInference) {
+  TrainingOptions o = small_options();
+  o.segment = SegmentMode::automatic;
+  auto a = make_training_draw(load("spot.obj"), 1, o);
+  auto b = make_training_draw(load("spot.obj"), 2, o);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->labels, b->labels);
+  ASSERT_EQ(a->patches.size(), b->patches.size());
+  for (size_t i = 0; i < a->patches.size(); ++i) EXPECT_EQ(a->patches[i].target_tokens, b->patches[i].target_tokens);
+  EXPECT_NE(a->patches[0].local_points, b->patches[0].local_points);
+  o.segment = SegmentMode::labels;
+  auto labels = make_training_draw(load("spot.obj"), 1, o);
+  ASSERT_FALSE(labels.ok());
+  EXPECT_EQ(labels.status().code(), ErrorCode::usage);
 }
 
 }  // namespace

@@ -1,8 +1,9 @@
 """train_demo.py end to end on a tiny model: the written .mmw is accepted by the C++ loader and
 computes what the trainer computes (engine parity with every extension exercised), the same
 command writes the same bytes, and a run paused and resumed (--state, --pause-after, --resume)
-writes exactly the file of the run without a break, and --init starts from a written model's
-weights. Also: resuming with other options fails.
+writes exactly the file of the run without a break, --init starts from a written model's
+weights, and --auto-draws adds automatic-segmentation samples. Also: resuming with other
+options fails.
 
 Run by ctest with MESHMOSAIC_BUILD_DIR and MESHMOSAIC_SOURCE_DIR set, or by hand:
     MESHMOSAIC_BUILD_DIR=build/release /usr/bin/python3 tests/weights/train_demo_test.py
@@ -81,6 +82,10 @@ def main():
             fa, fe = mmw.MmwFile(a), mmw.MmwFile(e)
             check(fa.names() == fe.names(), "--init: same tensors")
             check(all((fa.array(n) == fe.array(n)).all() for n in fa.names()), "--init: the same values")
+        # Automatic-segmentation copies join the pool and get their own eval group; oracle boundaries.
+        code, log = train("--out", e, "--steps", "2", "--auto-draws", "1", "--oracle-boundary")
+        check(code == 0 and re.search(r"final step 2 .* train-auto \d", log) is not None,
+              "--auto-draws runs and reports its eval group:\n" + log)
         code, log = train("--out", e, "--steps", "0", "--init", a, "--width", "96")
         check(code != 0 and "another config" in log, "--init with another config is refused:\n" + log)
 

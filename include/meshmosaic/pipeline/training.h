@@ -1,7 +1,7 @@
 // Training samples for the per-patch network, made by the same code inference uses
 // (spec/meshmosaic.md section 3, "Training"): a random FPS+Voronoi segmentation, BFS order, and
 // for every patch exactly what run_meshmosaic would hand the model, with the input faces of the
-// earlier patches standing in for generated faces. The training file format written by
+// earlier patches (or the oracle's output for them) standing in for generated faces. The training file format written by
 // `meshmosaic-trainset` is documented in docs/demo-model.md.
 #pragma once
 
@@ -12,27 +12,38 @@
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/mesh/mesh.h"
 #include "meshmosaic/mesh/preprocess.h"
+#include "meshmosaic/pipeline/segment.h"
 #include "meshmosaic/tokenizer/vocab.h"
 
 namespace mm {
 
 struct TrainingOptions {
+  // The recipe's segmentation is random (redrawn with every seed); automatic (or components,
+  // none) cuts the shape as inference does by default, so a model can also learn the very
+  // patches `meshmosaic IN OUT` will hand it. Labels files are not supported here.
+  SegmentMode segment = SegmentMode::random;
   // Mean input faces per patch of the random segmentation: N_seg = round(N_f / patch_faces *
   // U[0.5, 2.5]). The paper's 2000 suits a 9000-token window; scale it with the window
-  // (patch_faces_for_window, which inference uses too).
+  // (patch_faces_for_window, which inference uses too). The largest patch in automatic mode.
   int patch_faces = 336;
   int n_points = 2048;            // per cloud; 0: no point clouds
   int max_boundary_faces = 512;
   double boundary_margin = 0.02;  // fraction of the shape's bounding-box diagonal, as --boundary-margin
   int up_axis = 1;                // as --up
   bool global_in_patch_frame = false;  // config global_frame == "patch"
+  // Where the boundary faces come from. false: the input faces of the earlier patches. true: the
+  // faces a perfect model would have generated for them, i.e. what `meshmosaic --oracle` has
+  // assembled so far (each earlier patch requantized on its own grid, decoded, glued), so the
+  // boundary tokens are exactly those inference would see after a perfect generation.
+  bool oracle_boundary = false;
 };
 
 struct TrainingPatch {
   int32_t patch_id = 0;                // label of the random segmentation
   int32_t order_index = 0;             // position in the BFS order
   std::vector<int32_t> input_faces;    // faces of the (cleaned) mesh, ascending
-  std::vector<int32_t> boundary_faces; // faces of earlier patches, nearest first
+  std::vector<int32_t> boundary_faces; // nearest first: input faces, or faces of the oracle's assembly
+  std::vector<int32_t> boundary_patches;  // the patch of each boundary face (an earlier one)
   SimilarityTransform to_local;        // shape frame -> local frame
   std::vector<Token> boundary_tokens;  // in-frame tokens of the boundary faces, no BOS/EOS
   std::vector<Token> target_tokens;    // in-frame tokens of the patch's faces, no BOS/EOS
@@ -47,7 +58,7 @@ struct TrainingDraw {
   std::vector<TrainingPatch> patches;  // in BFS order
 };
 
-// One random segmentation of `mesh` (any frame; it is cleaned and normalised as by
+// One segmentation (options.segment; random ones differ per seed) of `mesh` (any frame; it is cleaned and normalised as by
 // run_meshmosaic) under `seed`, and every patch's sample. The same (mesh, seed, options) give the
 // same bytes. Point seeds follow run_meshmosaic's streams, so a patch without boundary gets
 // exactly the clouds `meshmosaic IN OUT --segment random --seed S` would use.
