@@ -4,6 +4,7 @@
 # table of docs/demo-model.md plus one picture per shape (input | output, same frame).
 #
 #   examples/demo-eval.sh [BUILD_DIR [OUT_DIR]]     (defaults: build/release, out/demo-eval)
+#   DEMO_EVAL_TEMPERATURE=0.5 examples/demo-eval.sh ...   (sampled instead of greedy)
 set -u -o pipefail
 export LC_ALL=C
 
@@ -12,6 +13,8 @@ readonly BUILD="${1:-$ROOT/build/release}"
 readonly OUT="${2:-$ROOT/out/demo-eval}"
 readonly MODEL="${MESHMOSAIC_MODEL:-$ROOT/models/demo.mmw}"
 readonly SEED=1
+# The demo model's default when it runs as the built-in model (greedy decoding; docs/demo-model.md).
+readonly TEMPERATURE="${DEMO_EVAL_TEMPERATURE:-0}"
 readonly TRAIN="spot spot_quads teapot boat"
 readonly HELDOUT="bunny suzanne"
 
@@ -40,7 +43,8 @@ for shape in $TRAIN $HELDOUT; do
   outputs=()
   for segment in random auto; do
     mesh="$OUT/meshes/$shape-$segment.obj" report="$OUT/meshes/$shape-$segment.json"
-    if ! "$BUILD/meshmosaic" "$input" "$mesh" --model "$MODEL" --segment "$segment" --seed "$SEED" --quiet \
+    if ! "$BUILD/meshmosaic" "$input" "$mesh" --model "$MODEL" --segment "$segment" --seed "$SEED" \
+        --temperature "$TEMPERATURE" --quiet \
         --report "$report" 2> "$OUT/meshes/$shape-$segment.log"; then
       echo "| $shape | $role | $segment | failed: $(tail -1 "$OUT/meshes/$shape-$segment.log") | | | | | | | | |" >> "$table"
       status=1

@@ -40,7 +40,9 @@ int main(int argc, char** argv) {
   app.add_option("--max-patch-tokens", o.max_patch_tokens, "token budget per patch")->capture_default_str();
   app.add_option("--max-faces", o.max_faces, "stop after this many output faces (0 = no limit)")->capture_default_str();
   app.add_option("--seed", o.seed, "random seed")->capture_default_str();
-  app.add_option("--temperature", o.temperature, "sampling temperature (0 = greedy)")->capture_default_str();
+  const CLI::Option* temperature =
+      app.add_option("--temperature", o.temperature, "sampling temperature (0 = greedy; the built-in demo model: 0)")
+          ->capture_default_str();
   app.add_flag("--grammar", o.grammar, "mask tokens the detokenizer cannot use (off = DeepMesh's sampling)");
   app.add_option("--retries", o.retries, "resample a patch that decodes to no face this many times")
       ->capture_default_str();
@@ -57,6 +59,7 @@ int main(int argc, char** argv) {
   if (o.model_path.empty() && !o.oracle) {
     if (const auto found = mm::find_default_model()) {
       o.model_path = found->path;
+      if (found->temperature && temperature->count() == 0) o.temperature = *found->temperature;
       if (!o.quiet && !found->notice.empty()) std::fprintf(stderr, "%s: %s\n", tool, found->notice.c_str());
     }
   }

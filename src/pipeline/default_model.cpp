@@ -33,17 +33,18 @@ std::string demo_model_notice(const std::string& path) {
     }
   }
   return "using the built-in demo model " + path + ", a small network trained on " + trained_on +
-         " to show the method, not a production model; for real weights pass --model FILE.mmw "
+         " to show the method, not a production model (greedy decoding unless --temperature is given); for "
+         "real weights pass --model FILE.mmw "
          "(weights-format/convert_deepmesh.py converts DeepMesh checkpoints) or set MESHMOSAIC_MODEL";
 }
 
 }  // namespace
 
 std::optional<DefaultModel> find_default_model() {
-  if (const char* env = std::getenv("MESHMOSAIC_MODEL"); env != nullptr && *env != '\0') return DefaultModel{env, ""};
+  if (const char* env = std::getenv("MESHMOSAIC_MODEL"); env != nullptr && *env != '\0') return DefaultModel{env, "", {}};
   for (const std::string& path : demo_model_candidates()) {
     std::error_code ec;
-    if (std::filesystem::is_regular_file(path, ec)) return DefaultModel{path, demo_model_notice(path)};
+    if (std::filesystem::is_regular_file(path, ec)) return DefaultModel{path, demo_model_notice(path), 0.0f};
   }
   return std::nullopt;
 }

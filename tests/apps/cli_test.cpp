@@ -144,6 +144,15 @@ TEST(MeshmosaicCli, WithoutModelTheDemoModelRunsAndSaysSo) {
   EXPECT_GT(mesh->n_faces(), 0u);
   const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("r.json")));
   EXPECT_NE(report["generator"].get<std::string>().find("demo.mmw"), std::string::npos);
+  EXPECT_NE(r.err.find("greedy"), std::string::npos) << r.err;
+
+  // The demo model decodes greedily unless --temperature says otherwise.
+  const std::string greedy = dir.file("greedy.obj"), hot = dir.file("hot.obj");
+  const std::string boat = testing_util::data_path("boat.obj");
+  ASSERT_EQ(run("meshmosaic " + boat + " " + greedy + " --seed 3 --quiet --temperature 0", dir, "MESHMOSAIC_MODEL=").exit_code, 0);
+  ASSERT_EQ(run("meshmosaic " + boat + " " + hot + " --seed 3 --quiet --temperature 1", dir, "MESHMOSAIC_MODEL=").exit_code, 0);
+  EXPECT_EQ(testing_util::read_bytes(out), testing_util::read_bytes(greedy));
+  EXPECT_NE(testing_util::read_bytes(out), testing_util::read_bytes(hot));
 }
 
 // $MESHMOSAIC_MODEL takes the place of the demo model, silently; a bad one is an error naming it.

@@ -12,6 +12,10 @@ namespace mm {
 struct DefaultModel {
   std::string path;
   std::string notice;  // one line for stderr when it is the demo model; empty for $MESHMOSAIC_MODEL
+  // The demo model's sampling temperature when --temperature is not given: 0 (greedy). It has
+  // learnt its training shapes' patches nearly token for token, and one sampled slip in a patch
+  // changes every later patch's boundary (docs/demo-model.md). nullopt for $MESHMOSAIC_MODEL.
+  std::optional<float> temperature;
 };
 
 // nullopt when there is none (run_meshmosaic then asks for --model). The demo model's notice
