@@ -19,7 +19,9 @@ longer than the window are trained on one window-long chunk starting at a multip
 with the RoPE offset of that start, as the engine's sliding window sees them.
 
 Training samples come from `meshmosaic-trainset` (the C++ pipeline's own per-patch preparation),
-regenerated every chunk with a new seed, so segmentations and point clouds are fresh.
+regenerated every chunk with a new seed, so segmentations and point clouds are fresh;
+--auto-draws adds copies of the automatic segmentation inference uses by default, and
+--oracle-boundary takes boundaries from the oracle's assembly, as inference builds them.
 
     /usr/bin/python3 weights-format/train_demo.py --out out/demo-stage1.mmw --window 756 \\
         --max-boundary-faces 43 --batch 8 --draws 4 --steps 2400 --warmup 100 --seed 1
@@ -396,12 +398,12 @@ def train(args):
         eval_auto = make_samples(trainset_tool, shapes, 1, 10**6 + args.seed, args, "auto")
         eval_auto = eval_rng.sample(eval_auto, min(args.eval_samples, len(eval_auto)))
 
-    def eval_line():
-        line = "train-shapes %.4f  held-out %.4f" % (evaluate(model, eval_train, random.Random(1)),
-                                                    evaluate(model, eval_held, random.Random(1)))
-        if eval_auto:
-            line += "  train-auto %.4f" % evaluate(model, eval_auto, random.Random(1))
-        return line
+    def eval_losses():
+        groups = [("train-shapes", eval_train), ("held-out", eval_held), ("train-auto", eval_auto)]
+        return {name: evaluate(model, group, random.Random(1)) for name, group in groups if group}
+
+    def eval_line(losses):
+        return "  ".join("%s %.4f" % item for item in losses.items())
 
     params = [p for p in model.parameters()]
     opt = torch.optim.AdamW(params, lr=args.lr, betas=(0.9, 0.95), weight_decay=0.01)
@@ -466,7 +468,7 @@ def train(args):
             say("step %d  t %.0fs  cpu %.0fs  loss %.4f  ema %.4f  tokens %d  lr %.2e" %
                 (step, time.time() - t0, time.process_time() - cpu0, per_token, running, count, lr))
         if step % args.eval_every == 0:
-            say("eval step %d  t %.0fs  %s" % (step, time.time() - t0, eval_line()))
+            say("eval step %d  t %.0fs  %s" % (step, time.time() - t0, eval_line(eval_losses())))
         if step % args.save_every == 0:
             write_model(model, args.out, dict(provenance, steps=step))
             save_state()
@@ -475,12 +477,11 @@ def train(args):
             save_state()
             say("paused at step %d; continue with the same command and --resume" % step)
             return
-    final_train = evaluate(model, eval_train, random.Random(1))
-    final_held = evaluate(model, eval_held, random.Random(1))
+    final = eval_losses()
     say("final step %d  t %.0fs  ema %.4f  eval %s" %
-        (step, time.time() - t0, running if running is not None else float("nan"), eval_line()))
-    write_model(model, args.out, dict(provenance, steps=step, eval_loss_train=round(final_train, 4),
-                                      eval_loss_heldout=round(final_held, 4)), dtype=args.dtype)
+        (step, time.time() - t0, running if running is not None else float("nan"), eval_line(final)))
+    write_model(model, args.out, dict(provenance, steps=step, eval_loss_train=round(final["train-shapes"], 4),
+                                      eval_loss_heldout=round(final["held-out"], 4)), dtype=args.dtype)
     save_state()
     check_with_engine(weights_tool, args.out)
     say("%s: wrote %s (%s)" % (TOOL, args.out, args.dtype))

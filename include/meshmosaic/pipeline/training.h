@@ -1,8 +1,9 @@
 // Training samples for the per-patch network, made by the same code inference uses
-// (spec/meshmosaic.md section 3, "Training"): a random FPS+Voronoi segmentation, BFS order, and
-// for every patch exactly what run_meshmosaic would hand the model, with the input faces of the
-// earlier patches (or the oracle's output for them) standing in for generated faces. The training file format written by
-// `meshmosaic-trainset` is documented in docs/demo-model.md.
+// (spec/meshmosaic.md section 3, "Training"): a random FPS+Voronoi segmentation (or inference's
+// automatic one), BFS order, and for every patch exactly what run_meshmosaic would hand the
+// model, with the input faces of the earlier patches (or the oracle's output for them) standing
+// in for generated faces. The training file format written by `meshmosaic-trainset` is
+// documented in docs/demo-model.md.
 #pragma once
 
 #include <cstdint>
@@ -39,7 +40,7 @@ struct TrainingOptions {
 };
 
 struct TrainingPatch {
-  int32_t patch_id = 0;                // label of the random segmentation
+  int32_t patch_id = 0;                // label of the segmentation
   int32_t order_index = 0;             // position in the BFS order
   std::vector<int32_t> input_faces;    // faces of the (cleaned) mesh, ascending
   std::vector<int32_t> boundary_faces; // nearest first: input faces, or faces of the oracle's assembly
@@ -58,10 +59,10 @@ struct TrainingDraw {
   std::vector<TrainingPatch> patches;  // in BFS order
 };
 
-// One segmentation (options.segment; random ones differ per seed) of `mesh` (any frame; it is cleaned and normalised as by
-// run_meshmosaic) under `seed`, and every patch's sample. The same (mesh, seed, options) give the
-// same bytes. Point seeds follow run_meshmosaic's streams, so a patch without boundary gets
-// exactly the clouds `meshmosaic IN OUT --segment random --seed S` would use.
+// One segmentation (options.segment; a random one differs per seed) of `mesh` (any frame; it is
+// cleaned and normalised as by run_meshmosaic) under `seed`, and every patch's sample. The same
+// (mesh, seed, options) give the same bytes. Point seeds follow run_meshmosaic's streams, so a
+// patch without boundary gets exactly the clouds `meshmosaic IN OUT --segment S --seed N` would use.
 // Errors: no faces after cleaning (bad_input), options out of range (usage).
 Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const TrainingOptions& options);
 
