@@ -13,6 +13,14 @@ namespace mm::kernels {
 
 namespace {
 
+// Lane sum in unsigned arithmetic (_mm512_reduce_add_epi32 adds as signed int: overflow is UB).
+template <size_t N>
+uint32_t sum_lanes(const uint32_t (&lanes)[N]) {
+  uint32_t t = 0;
+  for (uint32_t v : lanes) t += v;
+  return t;
+}
+
 // Integer sums: any bit pattern (weights included) is read at full speed, without the slow paths
 // floating-point adds take on subnormal or non-finite values.
 MM_TARGET_AVX512 uint32_t sum_avx512(const int32_t* p, size_t n) {
@@ -29,12 +37,9 @@ MM_TARGET_AVX512 uint32_t sum_avx512(const int32_t* p, size_t n) {
   }
   a0 = _mm512_add_epi32(_mm512_add_epi32(_mm512_add_epi32(a0, a1), _mm512_add_epi32(a2, a3)),
                         _mm512_add_epi32(_mm512_add_epi32(a4, a5), _mm512_add_epi32(a6, a7)));
-  // Lane sum in unsigned arithmetic (_mm512_reduce_add_epi32 adds as signed int: overflow is UB).
   alignas(64) uint32_t lanes[16];
   _mm512_store_si512(lanes, a0);
-  uint32_t t = 0;
-  for (uint32_t v : lanes) t += v;
-  return t;
+  return sum_lanes(lanes);
 }
 
 MM_TARGET_AVX2 uint32_t sum_avx2(const int32_t* p, size_t n) {
@@ -53,9 +58,7 @@ MM_TARGET_AVX2 uint32_t sum_avx2(const int32_t* p, size_t n) {
                         _mm256_add_epi32(_mm256_add_epi32(a4, a5), _mm256_add_epi32(a6, a7)));
   alignas(32) uint32_t lanes[8];
   _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), a0);
-  uint32_t t = 0;
-  for (uint32_t v : lanes) t += v;
-  return t;
+  return sum_lanes(lanes);
 }
 
 uint32_t sum_portable(const int32_t* p, size_t n) {
@@ -63,9 +66,7 @@ uint32_t sum_portable(const int32_t* p, size_t n) {
   for (size_t i = 0; i + 16 <= n; i += 16) {
     for (int l = 0; l < 16; ++l) s[l] += static_cast<uint32_t>(p[i + l]);
   }
-  uint32_t t = 0;
-  for (uint32_t v : s) t += v;
-  return t;
+  return sum_lanes(s);
 }
 
 }  // namespace
