@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 
 #include "internal.h"
 
@@ -24,7 +25,7 @@ constexpr int KC = 256;
 constexpr int MC = 144;   // multiple of both MR (12 and 6)
 constexpr int NC = 3072;  // multiple of both NR (32 and 16)
 
-enum ScratchSlotId { kSlotPackA = 0, kSlotPackB = 1 };
+enum ScratchSlotId { kSlotPackA = 0, kSlotPackB = 1, kSlotActivation = 3 };
 
 // ---- packing ------------------------------------------------------------------------------------
 
@@ -43,12 +44,20 @@ void pack_a(const float* a, int64_t lda, int mc, int kc, int mr, float* ap) {
   }
 }
 
-// b (nc, kc) rows → bp (ceil(nc/nr), kc, nr): panel element (p, c) = b(c, p).
-void pack_b_nt(const float* b, int64_t ldb, int nc, int kc, int nr, float* bp) {
-  for (int j0 = 0; j0 < nc; j0 += nr) {
-    const int cols = std::min(nr, nc - j0);
+// Rows [j0, j0 + nc) of b (n, k), columns [p0, p0 + kc) → bp (ceil(nc/nr), kc, nr): panel
+// element (p, c) = b(j0 + c, p0 + p), converted to f32 on the way.
+void pack_b_nt(const Matrix& b, int64_t j0, int64_t p0, int nc, int kc, int nr, float* bp) {
+  alignas(64) float converted[KC];
+  const float* f32 = b.f32();
+  for (int jb = 0; jb < nc; jb += nr) {
+    const int cols = std::min(nr, nc - jb);
     for (int c = 0; c < cols; ++c) {
-      const float* src = b + (j0 + c) * ldb;
+      const float* src = converted;
+      if (f32) {
+        src = f32 + (j0 + jb + c) * b.row_stride + p0;
+      } else {
+        detail::row_to_f32(b.dtype, b.row(j0 + jb + c), p0, kc, converted);
+      }
       for (int p = 0; p < kc; ++p) bp[p * nr + c] = src[p];
     }
     for (int c = cols; c < nr; ++c) {
@@ -58,14 +67,20 @@ void pack_b_nt(const float* b, int64_t ldb, int nc, int kc, int nr, float* bp) {
   }
 }
 
-// b (kc, nc) → bp (ceil(nc/nr), kc, nr): panel element (p, c) = b(p, c).
-void pack_b_nn(const float* b, int64_t ldb, int nc, int kc, int nr, float* bp) {
-  for (int j0 = 0; j0 < nc; j0 += nr) {
-    const int cols = std::min(nr, nc - j0);
+// Rows [p0, p0 + kc) of b (k, n), columns [j0, j0 + nc) → bp (ceil(nc/nr), kc, nr): panel
+// element (p, c) = b(p0 + p, j0 + c). f32, f16 or bf16 (value matrices; q8_0 cannot start a
+// row at any column).
+void pack_b_nn(const Matrix& b, int64_t p0, int64_t j0, int nc, int kc, int nr, float* bp) {
+  const float* f32 = b.f32();
+  for (int jb = 0; jb < nc; jb += nr) {
+    const int cols = std::min(nr, nc - jb);
     for (int p = 0; p < kc; ++p) {
-      const float* src = b + p * ldb + j0;
       float* dst = bp + p * nr;
-      std::memcpy(dst, src, sizeof(float) * cols);
+      if (f32) {
+        std::memcpy(dst, f32 + (p0 + p) * b.row_stride + j0 + jb, sizeof(float) * cols);
+      } else {
+        detail::row_to_f32(b.dtype, b.row(p0 + p), j0 + jb, cols, dst);
+      }
       for (int c = cols; c < nr; ++c) dst[c] = 0.0f;
     }
     bp += int64_t(kc) * nr;
@@ -194,8 +209,9 @@ Geometry geometry() {
 
 enum class BLayout { nt, nn };
 
-void gemm_serial(BLayout layout, const float* a, int64_t lda, const float* b, int64_t ldb,
-                 const float* bias, float* c, int64_t ldc, int m, int n, int k, bool accumulate) {
+// b is (n, k) for nt, (k, n) for nn.
+void gemm_serial(BLayout layout, const float* a, int64_t lda, const Matrix& b, const float* bias, float* c,
+                 int64_t ldc, int m, int n, int k, bool accumulate) {
   if (m <= 0 || n <= 0) return;
   if (k <= 0) {
     for (int i = 0; i < m; ++i) {
@@ -221,9 +237,9 @@ void gemm_serial(BLayout layout, const float* a, int64_t lda, const float* b, in
       const bool load_c = accumulate || pc > 0;
       const bool last = pc + kc >= k;
       if (layout == BLayout::nt) {
-        pack_b_nt(b + jc * ldb + pc, ldb, nc, kc, g.nr, bp);
+        pack_b_nt(b, jc, pc, nc, kc, g.nr, bp);
       } else {
-        pack_b_nn(b + pc * ldb + jc, ldb, nc, kc, g.nr, bp);
+        pack_b_nn(b, pc, jc, nc, kc, g.nr, bp);
       }
       for (int ic = 0; ic < m; ic += MC) {
         const int mc = std::min(MC, m - ic);
@@ -257,48 +273,93 @@ void gemm_serial(BLayout layout, const float* a, int64_t lda, const float* b, in
 
 // ---- matrix-vector ------------------------------------------------------------------------------
 
+// Element types of the dot products, widened in registers: every type yields the f32 values of
+// its elements, so a product in any of them sums exactly what the f32 product of the widened
+// matrix sums, in the same order. Scalar steps are explicit fma: left to the compiler, a product
+// and its sum are fused in one instantiation and not in another.
+struct F32 {
+  using T = float;
+  MM_TARGET_AVX512 static __m512 load16(const T* p) { return _mm512_loadu_ps(p); }
+  MM_TARGET_AVX2 static __m256 load8(const T* p) { return _mm256_loadu_ps(p); }
+  static float scalar(const T* p) { return *p; }
+};
+struct F16 {
+  using T = uint16_t;
+  MM_TARGET_AVX512 static __m512 load16(const T* p) {
+    return _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+  }
+  MM_TARGET_AVX2 static __m256 load8(const T* p) {
+    return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+  }
+  static float scalar(const T* p) { return f16_to_f32(*p); }
+};
+struct BF16 {
+  using T = uint16_t;
+  MM_TARGET_AVX512 static __m512 load16(const T* p) {
+    const __m512i h = _mm512_cvtepu16_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+    return _mm512_castsi512_ps(_mm512_slli_epi32(h, 16));
+  }
+  MM_TARGET_AVX2 static __m256 load8(const T* p) {
+    const __m256i h = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+    return _mm256_castsi256_ps(_mm256_slli_epi32(h, 16));
+  }
+  static float scalar(const T* p) { return bf16_to_f32(*p); }
+};
+
+// The last n < 16 elements at p, zeros past them.
+template <class E>
+MM_TARGET_AVX512 inline __m512 load_tail16(const typename E::T* p, int n, __mmask16 mask) {
+  if constexpr (std::is_same_v<E, F32>) {
+    return _mm512_maskz_loadu_ps(mask, p);
+  } else {
+    alignas(64) float buf[16] = {};
+    for (int i = 0; i < n; ++i) buf[i] = E::scalar(p + i);
+    return _mm512_load_ps(buf);
+  }
+}
+
 // R dot products w(r, :) · x. Per row: two accumulators over 32-wide steps, then a 16-wide step,
 // then a masked tail; the order is the same for every R (so results do not depend on R).
 // With PF, `ahead` (the same rows some way further down) is prefetched as w is read.
-template <int R, bool PF>
-MM_TARGET_AVX512 inline void dot_rows_avx512(const float* w, int64_t ldw, const float* ahead, const float* x, int k,
-                                             float* out) {
+template <class E, int R, bool PF>
+MM_TARGET_AVX512 inline void dot_rows_avx512(const typename E::T* w, int64_t ldw, const typename E::T* ahead,
+                                             const float* x, int k, float* out) {
   __m512 acc0[R], acc1[R];
   for (int r = 0; r < R; ++r) {
     acc0[r] = _mm512_setzero_ps();
     acc1[r] = _mm512_setzero_ps();
   }
+  constexpr int kLine = 64 / sizeof(typename E::T);  // elements per cache line
   int p = 0;
   for (; p + 32 <= k; p += 32) {
     const __m512 x0 = _mm512_loadu_ps(x + p);
     const __m512 x1 = _mm512_loadu_ps(x + p + 16);
     for (int r = 0; r < R; ++r) {
       if constexpr (PF) {
-        _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p), _MM_HINT_T0);
-        _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p + 16), _MM_HINT_T0);
+        for (int q = 0; q < 32; q += kLine) _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p + q), _MM_HINT_T0);
       }
-      acc0[r] = _mm512_fmadd_ps(_mm512_loadu_ps(w + r * ldw + p), x0, acc0[r]);
-      acc1[r] = _mm512_fmadd_ps(_mm512_loadu_ps(w + r * ldw + p + 16), x1, acc1[r]);
+      acc0[r] = _mm512_fmadd_ps(E::load16(w + r * ldw + p), x0, acc0[r]);
+      acc1[r] = _mm512_fmadd_ps(E::load16(w + r * ldw + p + 16), x1, acc1[r]);
     }
   }
   if (p + 16 <= k) {
     const __m512 x0 = _mm512_loadu_ps(x + p);
-    for (int r = 0; r < R; ++r) acc0[r] = _mm512_fmadd_ps(_mm512_loadu_ps(w + r * ldw + p), x0, acc0[r]);
+    for (int r = 0; r < R; ++r) acc0[r] = _mm512_fmadd_ps(E::load16(w + r * ldw + p), x0, acc0[r]);
     p += 16;
   }
   if (p < k) {
     const __mmask16 mask = static_cast<__mmask16>((1u << (k - p)) - 1u);
     const __m512 x1 = _mm512_maskz_loadu_ps(mask, x + p);
     for (int r = 0; r < R; ++r) {
-      acc1[r] = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mask, w + r * ldw + p), x1, acc1[r]);
+      acc1[r] = _mm512_fmadd_ps(load_tail16<E>(w + r * ldw + p, k - p, mask), x1, acc1[r]);
     }
   }
   for (int r = 0; r < R; ++r) out[r] = _mm512_reduce_add_ps(_mm512_add_ps(acc0[r], acc1[r]));
 }
 
-template <int R, bool PF>
-MM_TARGET_AVX2 inline void dot_rows_avx2(const float* w, int64_t ldw, const float* ahead, const float* x, int k,
-                                         float* out) {
+template <class E, int R, bool PF>
+MM_TARGET_AVX2 inline void dot_rows_avx2(const typename E::T* w, int64_t ldw, const typename E::T* ahead,
+                                         const float* x, int k, float* out) {
   __m256 acc0[R], acc1[R];
   for (int r = 0; r < R; ++r) {
     acc0[r] = _mm256_setzero_ps();
@@ -309,31 +370,32 @@ MM_TARGET_AVX2 inline void dot_rows_avx2(const float* w, int64_t ldw, const floa
     const __m256 x0 = _mm256_loadu_ps(x + p);
     const __m256 x1 = _mm256_loadu_ps(x + p + 8);
     for (int r = 0; r < R; ++r) {
+      // 16 elements are one line of f32, half a line of f16 / bf16: one prefetch covers them.
       if constexpr (PF) _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p), _MM_HINT_T0);
-      acc0[r] = _mm256_fmadd_ps(_mm256_loadu_ps(w + r * ldw + p), x0, acc0[r]);
-      acc1[r] = _mm256_fmadd_ps(_mm256_loadu_ps(w + r * ldw + p + 8), x1, acc1[r]);
+      acc0[r] = _mm256_fmadd_ps(E::load8(w + r * ldw + p), x0, acc0[r]);
+      acc1[r] = _mm256_fmadd_ps(E::load8(w + r * ldw + p + 8), x1, acc1[r]);
     }
   }
   for (int r = 0; r < R; ++r) {
     float s = detail::hsum256(_mm256_add_ps(acc0[r], acc1[r]));
-    for (int q = p; q < k; ++q) s += w[r * ldw + q] * x[q];
+    for (int q = p; q < k; ++q) s = std::fma(E::scalar(w + r * ldw + q), x[q], s);
     out[r] = s;
   }
 }
 
-template <int R>
-inline void dot_rows_portable(const float* w, int64_t ldw, const float* x, int k, float* out) {
+template <class E, int R>
+inline void dot_rows_portable(const typename E::T* w, int64_t ldw, const float* x, int k, float* out) {
   for (int r = 0; r < R; ++r) {
     float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f, s3 = 0.0f;
-    const float* wr = w + r * ldw;
+    const typename E::T* wr = w + r * ldw;
     int p = 0;
     for (; p + 4 <= k; p += 4) {
-      s0 += wr[p] * x[p];
-      s1 += wr[p + 1] * x[p + 1];
-      s2 += wr[p + 2] * x[p + 2];
-      s3 += wr[p + 3] * x[p + 3];
+      s0 = std::fma(E::scalar(wr + p), x[p], s0);
+      s1 = std::fma(E::scalar(wr + p + 1), x[p + 1], s1);
+      s2 = std::fma(E::scalar(wr + p + 2), x[p + 2], s2);
+      s3 = std::fma(E::scalar(wr + p + 3), x[p + 3], s3);
     }
-    for (; p < k; ++p) s0 += wr[p] * x[p];
+    for (; p < k; ++p) s0 = std::fma(E::scalar(wr + p), x[p], s0);
     out[r] = (s0 + s1) + (s2 + s3);
   }
 }
@@ -355,31 +417,55 @@ constexpr int64_t kMatvecChunk = 64;
 constexpr int64_t kMinParallelMatvec = 16 * 1024;       // n·k
 constexpr int64_t kMinParallelGemm = 256 * 1024;        // m·n·k
 
+// Rows [0, n_rows) of w · x into out[0..n_rows). Prefetches may run past the last row: they
+// never fault.
+template <class E>
+void dot_rows_typed(const typename E::T* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out) {
+  const Isa isa = active_isa();
+  const int64_t row_bytes = int64_t(sizeof(typename E::T)) * std::max(k, 1);
+  const int64_t ahead = std::max<int64_t>(1, kPrefetchBytes / row_bytes) * ldw;  // short rows
+  int64_t r = 0;
+  if (isa == Isa::avx512) {
+    if (k < kShortRow) {
+      for (; r < n_rows; ++r) dot_rows_avx512<E, 1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
+    }
+    for (; r + 4 <= n_rows; r += 4) dot_rows_avx512<E, 4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_avx512<E, 1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+  } else if (isa == Isa::avx2) {
+    if (k < kShortRow) {
+      for (; r < n_rows; ++r) dot_rows_avx2<E, 1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
+    }
+    for (; r + 4 <= n_rows; r += 4) dot_rows_avx2<E, 4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_avx2<E, 1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+  } else {
+    for (; r + 4 <= n_rows; r += 4) dot_rows_portable<E, 4>(w + r * ldw, ldw, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_portable<E, 1>(w + r * ldw, ldw, x, k, out + r);
+  }
+}
+
 }  // namespace
 
 namespace detail {
 
-// Rows [0, n_rows) of w · x into out[0..n_rows). Prefetches may run past the last row: they
-// never fault.
 void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out) {
-  const Isa isa = active_isa();
-  const int64_t ahead = std::max<int64_t>(1, kPrefetchBytes / (4 * int64_t(std::max(k, 1)))) * ldw;  // short rows
-  int64_t r = 0;
-  if (isa == Isa::avx512) {
-    if (k < kShortRow) {
-      for (; r < n_rows; ++r) dot_rows_avx512<1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
-    }
-    for (; r + 4 <= n_rows; r += 4) dot_rows_avx512<4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
-    for (; r < n_rows; ++r) dot_rows_avx512<1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
-  } else if (isa == Isa::avx2) {
-    if (k < kShortRow) {
-      for (; r < n_rows; ++r) dot_rows_avx2<1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
-    }
-    for (; r + 4 <= n_rows; r += 4) dot_rows_avx2<4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
-    for (; r < n_rows; ++r) dot_rows_avx2<1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
-  } else {
-    for (; r + 4 <= n_rows; r += 4) dot_rows_portable<4>(w + r * ldw, ldw, x, k, out + r);
-    for (; r < n_rows; ++r) dot_rows_portable<1>(w + r * ldw, ldw, x, k, out + r);
+  dot_rows_typed<F32>(w, ldw, x, k, n_rows, out);
+}
+
+void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const Q8Activation& xq, float* out) {
+  const int k = int(w.cols);
+  switch (w.dtype) {
+    case DType::f32:
+      dot_rows_typed<F32>(static_cast<const float*>(w.row(r0)), w.row_stride, x, k, n_rows, out);
+      return;
+    case DType::f16:
+      dot_rows_typed<F16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, x, k, n_rows, out);
+      return;
+    case DType::bf16:
+      dot_rows_typed<BF16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, x, k, n_rows, out);
+      return;
+    case DType::q8_0:
+      dot_rows_q8(w, r0, n_rows, xq, out);
+      return;
   }
 }
 
@@ -387,28 +473,40 @@ void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows
 
 void gemm_nt_serial(const float* a, int64_t lda, const float* b, int64_t ldb, const float* bias,
                     float* c, int64_t ldc, int m, int n, int k, bool accumulate) {
-  gemm_serial(BLayout::nt, a, lda, b, ldb, bias, c, ldc, m, n, k, accumulate);
+  gemm_serial(BLayout::nt, a, lda, f32_matrix(b, n, k, ldb), bias, c, ldc, m, n, k, accumulate);
 }
 
 void gemm_nn_serial(const float* a, int64_t lda, const float* b, int64_t ldb, float* c, int64_t ldc,
                     int m, int n, int k, bool accumulate) {
-  gemm_serial(BLayout::nn, a, lda, b, ldb, nullptr, c, ldc, m, n, k, accumulate);
+  gemm_serial(BLayout::nn, a, lda, f32_matrix(b, k, n, ldb), nullptr, c, ldc, m, n, k, accumulate);
 }
+
+namespace {
+
+// x quantized for q8_0 products (on the calling thread, before the parallel region), else empty.
+detail::Q8Activation activation_for(const Matrix& w, const float* x) {
+  if (w.dtype != DType::q8_0) return {};
+  return detail::quantize_q8_activation(x, int(w.cols), kSlotActivation);
+}
+
+}  // namespace
 
 // The matrix-vector products hand out fixed chunks of rows dynamically: which thread computes a
 // chunk changes from run to run, the arithmetic of each row does not, so results stay bitwise
 // the same at any thread count. On a machine shared with other work a thread that is descheduled
 // mid-product no longer holds up a fixed half of the rows; the others take its chunks.
-void matvec(const float* w, int64_t ldw, const float* x, const float* bias, float* y, int n, int k,
-            int n_threads, bool accumulate) {
-  if (int64_t(n) * k < kMinParallelMatvec) n_threads = 1;
+void matvec(const Matrix& w, const float* x, const float* bias, float* y, int n_threads, bool accumulate) {
+  const int64_t n = w.rows;
+  if (n <= 0) return;
+  if (n * w.cols < kMinParallelMatvec) n_threads = 1;
+  const detail::Q8Activation xq = activation_for(w, x);
   const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
   const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
 #pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
   for (int64_t c = 0; c < n_chunks; ++c) {
     const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
     float buf[kMatvecChunk];  // (r1 − r0) dot products
-    detail::dot_rows(w + r0 * ldw, ldw, x, k, r1 - r0, buf);
+    detail::dot_rows(w, r0, r1 - r0, x, xq, buf);
     for (int64_t r = r0; r < r1; ++r) {
       const float v = bias ? buf[r - r0] + bias[r] : buf[r - r0];
       y[r] = accumulate ? y[r] + v : v;
@@ -416,26 +514,29 @@ void matvec(const float* w, int64_t ldw, const float* x, const float* bias, floa
   }
 }
 
-void matvec_swiglu(const float* w1, const float* w2, int64_t ldw, const float* x, float* h, int n,
-                   int k, int n_threads) {
-  if (2 * int64_t(n) * k < kMinParallelMatvec) n_threads = 1;
+void matvec_swiglu(const Matrix& w1, const Matrix& w2, const float* x, float* h, int n_threads) {
+  const int64_t n = w1.rows;
+  if (n <= 0) return;
+  if (2 * n * w1.cols < kMinParallelMatvec) n_threads = 1;
+  const detail::Q8Activation xq = activation_for(w1, x);  // w1 and w2 share the dtype
   const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
   const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
 #pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
   for (int64_t c = 0; c < n_chunks; ++c) {
     const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
     float g[kMatvecChunk], u[kMatvecChunk];  // (r1 − r0) gate and up values
-    detail::dot_rows(w1 + r0 * ldw, ldw, x, k, r1 - r0, g);
-    detail::dot_rows(w2 + r0 * ldw, ldw, x, k, r1 - r0, u);
+    detail::dot_rows(w1, r0, r1 - r0, x, xq, g);
+    detail::dot_rows(w2, r0, r1 - r0, x, xq, u);
     silu_mul(g, u, h + r0, r1 - r0);
   }
 }
 
-void linear(const float* x, int64_t ldx, const float* w, int64_t ldw, const float* bias, float* y,
-            int64_t ldy, int m, int n, int k, int n_threads, bool accumulate) {
+void linear(const float* x, int64_t ldx, const Matrix& w, const float* bias, float* y, int64_t ldy, int m,
+            int n_threads, bool accumulate) {
+  const int n = int(w.rows), k = int(w.cols);
   if (m <= 0 || n <= 0) return;
   if (m == 1) {
-    matvec(w, ldw, x, bias, y, n, k, n_threads, accumulate);
+    matvec(w, x, bias, y, n_threads, accumulate);
     return;
   }
   if (int64_t(m) * n * k < kMinParallelGemm) n_threads = 1;
@@ -453,14 +554,15 @@ void linear(const float* x, int64_t ldx, const float* w, int64_t ldw, const floa
     if (split_n) {
       split_range(n, parts, part, g.nr, &b, &e);
       if (e > b) {
-        gemm_serial(BLayout::nt, x, ldx, w + b * ldw, ldw, bias ? bias + b : nullptr, y + b, ldy, m,
-                    int(e - b), k, accumulate);
+        Matrix rows = w;
+        rows.data = w.row(b);
+        rows.rows = e - b;
+        gemm_serial(BLayout::nt, x, ldx, rows, bias ? bias + b : nullptr, y + b, ldy, m, int(e - b), k, accumulate);
       }
     } else {
       split_range(m, parts, part, g.mr, &b, &e);
       if (e > b) {
-        gemm_serial(BLayout::nt, x + b * ldx, ldx, w, ldw, bias, y + b * ldy, ldy, int(e - b), n, k,
-                    accumulate);
+        gemm_serial(BLayout::nt, x + b * ldx, ldx, w, bias, y + b * ldy, ldy, int(e - b), n, k, accumulate);
       }
     }
   }

@@ -16,7 +16,7 @@
 #include "meshmosaic/kernels/kernels.h"
 
 #define MM_TARGET_AVX512 __attribute__((target("avx512f,avx512vl,avx512dq,fma")))
-#define MM_TARGET_AVX2 __attribute__((target("avx2,fma")))
+#define MM_TARGET_AVX2 __attribute__((target("avx2,fma,f16c")))
 
 namespace mm::kernels::detail {
 
@@ -82,6 +82,27 @@ MM_TARGET_AVX2 inline float hsum256(__m256 v) {
 
 // out[r] = w(r, :) · x for r < n_rows (w row stride ldw); per-row summation order fixed.
 void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out);
+
+// An activation vector quantized for q8_0 products: block b holds d[b] · qs[32b … 32b + 31].
+struct Q8Activation {
+  const float* d = nullptr;   // (n_blocks)
+  const int8_t* qs = nullptr; // (n_blocks · 32), 32-byte aligned
+  int n_blocks = 0;
+};
+// Quantizes x (k values, k a multiple of 32) into the calling thread's scratch slot `slot`:
+// per block d = max|x| / 127 and q = round-to-nearest-even(x / d) (0 for an all-zero block).
+Q8Activation quantize_q8_activation(const float* x, int k, int slot);
+
+// q8_0 rows [r0, r0 + n_rows) of w times the quantized x.
+void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation& x, float* out);
+
+// Rows [r0, r0 + n_rows) of w times x into out, in w's dtype (f32, f16, bf16: the f32 order of
+// dot_rows; q8_0: against xq, which must be x quantized, else unused).
+void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const Q8Activation& xq, float* out);
+
+// n values of a row of `dtype` starting at element `first` (for q8_0, first and n multiples of
+// 32) converted to f32: exact, as dtype_to_f32.
+void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* out);
 
 // Scalar exp with the same accuracy class, for the portable path and for loose ends.
 float exp_scalar(float x);

@@ -113,4 +113,28 @@ void attention(const AttentionArgs& a) {
   }
 }
 
+void matvec_q8_0(const BlockQ8_0* w, int n, int k, const float* x, float* y) {
+  const int nb = k / kQ8Block;
+  std::vector<float> dx(static_cast<size_t>(nb));
+  std::vector<int> qx(static_cast<size_t>(k));
+  for (int b = 0; b < nb; ++b) {
+    float amax = 0.0f;
+    for (int i = 0; i < kQ8Block; ++i) amax = std::max(amax, std::fabs(x[b * kQ8Block + i]));
+    dx[b] = amax / 127.0f;
+    for (int i = 0; i < kQ8Block; ++i) {
+      qx[b * kQ8Block + i] = dx[b] == 0.0f ? 0 : static_cast<int>(std::nearbyint(x[b * kQ8Block + i] * (1.0f / dx[b])));
+    }
+  }
+  for (int r = 0; r < n; ++r) {
+    double s = 0.0;
+    for (int b = 0; b < nb; ++b) {
+      const BlockQ8_0& blk = w[int64_t(r) * nb + b];
+      long dot = 0;
+      for (int i = 0; i < kQ8Block; ++i) dot += long(blk.qs[i]) * qx[b * kQ8Block + i];
+      s += double(f16_to_f32(blk.d)) * dx[b] * double(dot);
+    }
+    y[r] = static_cast<float>(s);
+  }
+}
+
 }  // namespace mm::kernels::ref

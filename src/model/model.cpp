@@ -9,9 +9,8 @@ Result<Model> Model::create(const ModelConfig& config, ModelWeights weights) {
   const DecoderConfig& d = config.decoder;
   const ExtensionsConfig& x = config.extensions;
   if (static_cast<int>(weights.decoder.levels.size()) != config.n_levels() ||
-      static_cast<int>(weights.encoder.blocks.size()) != config.encoder.n_layers || weights.decoder.wte == nullptr ||
-      (x.global_condition && weights.extensions.global_w == nullptr) ||
-      (x.boundary_gru && weights.extensions.gru_w_ih == nullptr)) {
+      static_cast<int>(weights.encoder.blocks.size()) != config.encoder.n_layers || !weights.decoder.wte ||
+      (x.global_condition && !weights.extensions.global_w) || (x.boundary_gru && !weights.extensions.gru_w_ih)) {
     return model_error("weights were not bound for this config");
   }
   Model m;
@@ -34,18 +33,26 @@ Result<Model> Model::create(const ModelConfig& config, ModelWeights weights) {
 
 double Model::decode_weight_bytes_per_token() const {
   const DecoderConfig& d = config_.decoder;
-  const double C = d.n_embd, I = d.intermediate_size;
-  // Per block and token: qkv 3C², proj C², cross q and out 2C², SwiGLU 3CI, norms 3C.
-  const double block = 3 * C * C + C * C + 2 * C * C + 3 * C * I + 3 * C;
-  double floats = d.vocab_size * C + C + C;  // lm_head, ln_f, the embedding row
+  const double C = d.n_embd;
+  auto bytes = [](const kernels::Matrix& w) { return double(w.n_bytes()); };
+  // Per block and token: q | k | v, proj, cross q and out, SwiGLU, three f32 norms.
+  auto block = [&](const BlockWeights& w) {
+    return bytes(w.attn_qkv) + bytes(w.attn_proj) + bytes(w.cross_q) + bytes(w.cross_out) + bytes(w.mlp_w1) +
+           bytes(w.mlp_w2) + bytes(w.mlp_w3) + 3 * C * sizeof(float);
+  };
+  const DecoderWeights& dw = weights_.decoder;
+  // lm_head, ln_f, the embedding row
+  double total = bytes(dw.lm_head) + C * sizeof(float) + double(dtype_row_bytes(dw.wte.dtype, dw.wte.cols));
   for (int l = 0; l < config_.n_levels(); ++l) {
-    const HourglassLevel& lv = d.levels[l];
-    double per_run = (lv.n_pre + lv.n_post) * block;
-    // down (C, K·C) and up (K·C, C) run once per K tokens of this level: 2·C² per token.
-    if (lv.shorten > 0) per_run += 2.0 * C * C;
-    floats += per_run / double(level_stride_[l]);
+    const LevelWeights& lw = dw.levels[l];
+    double per_run = 0.0;
+    for (const BlockWeights& w : lw.pre) per_run += block(w);
+    for (const BlockWeights& w : lw.post) per_run += block(w);
+    // down (C, K·C) and up (K·C, C) run once per K tokens of this level.
+    if (d.levels[l].shorten > 0) per_run += (bytes(lw.down_w) + bytes(lw.up_w)) / d.levels[l].shorten;
+    total += per_run / double(level_stride_[l]);
   }
-  return floats * sizeof(float);
+  return total;
 }
 
 }  // namespace mm

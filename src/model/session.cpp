@@ -136,9 +136,9 @@ struct Session::Impl {
 
   void embed(const int32_t* ids, int64_t rows) {
     const int64_t C = dc().n_embd;
-    const float* wte = model->weights().decoder.wte;
+    const kernels::Matrix& wte = model->weights().decoder.wte;
     float* x = levels[0].x.get();
-    for (int64_t i = 0; i < rows; ++i) std::memcpy(x + i * C, wte + int64_t(ids[i]) * C, sizeof(float) * C);
+    for (int64_t i = 0; i < rows; ++i) k::row_to_f32(wte, ids[i], x + i * C);
   }
 
   // One decoder block on the chunk x (rows, C) of level l whose first row has window index t0.
@@ -160,7 +160,7 @@ struct Session::Impl {
 
     // Self-attention: q | k | v, RoPE on q and k, k and v appended to the cache.
     k::rmsnorm(x, w.norm_1, a, m, C, d.norm_eps, nt);
-    k::linear(a, C, w.attn_qkv, C, nullptr, qkv, 3 * C, m, 3 * C, C, nt);
+    k::linear(a, C, w.attn_qkv, nullptr, qkv, 3 * C, m, nt);
     const float* cos_t = st.rope_cos.get();
     const float* sin_t = st.rope_sin.get();
     float* kc = cache.k.get();
@@ -199,11 +199,11 @@ struct Session::Impl {
     sa.out_row = C;
     sa.out_head = D;
     k::attention(sa, nt);
-    k::linear(att, C, w.attn_proj, C, nullptr, x, C, nq, C, C, nt, true);
+    k::linear(att, C, w.attn_proj, nullptr, x, C, nq, nt, true);
 
     // Cross-attention to the condition (K/V precomputed per block).
     k::rmsnorm(x, w.norm_cross, a, nq, C, d.norm_eps, nt);
-    k::linear(a, C, w.cross_q, C, nullptr, qkv, C, nq, C, C, nt);
+    k::linear(a, C, w.cross_q, nullptr, qkv, C, nq, nt);
     k::AttentionArgs ca;
     ca.n_q = nq;
     ca.n_kv = n_ctx;
@@ -223,20 +223,20 @@ struct Session::Impl {
     ca.out_row = C;
     ca.out_head = D;
     k::attention(ca, nt);
-    k::linear(att, C, w.cross_out, C, nullptr, x, C, nq, C, C, nt, true);
+    k::linear(att, C, w.cross_out, nullptr, x, C, nq, nt, true);
 
     // SwiGLU: x += w3 (SiLU(w1 a) ⊙ w2 a).
     k::rmsnorm(x, w.norm_2, a, nq, C, d.norm_eps, nt);
     if (nq == 1) {
-      k::matvec_swiglu(w.mlp_w1, w.mlp_w2, C, a, g.get(), I, C, nt);
-      k::matvec(w.mlp_w3, I, g.get(), nullptr, x, C, I, nt, true);
+      k::matvec_swiglu(w.mlp_w1, w.mlp_w2, a, g.get(), nt);
+      k::matvec(w.mlp_w3, g.get(), nullptr, x, nt, true);
     } else {
       for (int r = 0; r < nq; r += kMlpRows) {
         const int mr = std::min(kMlpRows, nq - r);
-        k::linear(a + int64_t(r) * C, C, w.mlp_w1, C, nullptr, g.get(), I, mr, I, C, nt);
-        k::linear(a + int64_t(r) * C, C, w.mlp_w2, C, nullptr, u.get(), I, mr, I, C, nt);
+        k::linear(a + int64_t(r) * C, C, w.mlp_w1, nullptr, g.get(), I, mr, nt);
+        k::linear(a + int64_t(r) * C, C, w.mlp_w2, nullptr, u.get(), I, mr, nt);
         k::silu_mul(g.get(), u.get(), g.get(), int64_t(mr) * I);
-        k::linear(g.get(), I, w.mlp_w3, I, nullptr, x + int64_t(r) * C, C, mr, C, I, nt, true);
+        k::linear(g.get(), I, w.mlp_w3, nullptr, x + int64_t(r) * C, C, mr, nt, true);
       }
     }
     if (rows == 1) kv_bytes += double(t0 + 1) * 2 * C * sizeof(float) + double(n_ctx) * 2 * C * sizeof(float);
@@ -287,9 +287,9 @@ struct Session::Impl {
       float* up = st.up.get();
       if (m > 0) {
         LevelState& inner = levels[l + 1];
-        k::linear(group, K * C, lw.down_w, K * C, lw.down_b, inner.x.get(), C, int(m), int(C), int(K * C), nt);
+        k::linear(group, K * C, lw.down_w, lw.down_b, inner.x.get(), C, int(m), nt);
         run_level(l + 1, m);
-        k::linear(inner.x.get(), C, lw.up_w, C, lw.up_b, up, K * C, int(m), int(K * C), int(C), nt);
+        k::linear(inner.x.get(), C, lw.up_w, lw.up_b, up, K * C, int(m), nt);
       }
       float* x = st.x.get();
       for (int64_t i = 0; i < rows; ++i) {
@@ -313,7 +313,7 @@ struct Session::Impl {
     run_level(0, rows);
     const float* last = levels[0].x.get() + (rows - 1) * C;
     k::rmsnorm(last, model->weights().decoder.ln_f, a.get(), 1, C, d.norm_eps, 1);
-    k::matvec(model->weights().decoder.lm_head, C, a.get(), nullptr, logits.data(), d.vocab_size, C, nt);
+    k::matvec(model->weights().decoder.lm_head, a.get(), nullptr, logits.data(), nt);
   }
 
   Status check_token(int32_t id) const {
@@ -351,7 +351,7 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
   const int n_ctx = condition.n_tokens;
   std::vector<float> kv(size_t(n_ctx) * 2 * C);  // (n_ctx, 2C) k | v
   auto make_cond = [&](const BlockWeights& w) {
-    k::linear(condition.data.data(), C, w.cross_kv, C, nullptr, kv.data(), 2 * C, n_ctx, 2 * C, C, impl->nt);
+    k::linear(condition.data.data(), C, w.cross_kv, nullptr, kv.data(), 2 * C, n_ctx, impl->nt);
     CondKV ckv;
     ckv.k.resize(size_t(H) * n_ctx * D);
     ckv.v.resize(size_t(H) * n_ctx * D);

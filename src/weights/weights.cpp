@@ -329,6 +329,10 @@ Status parse_mmw(const unsigned char* data, uint64_t size, Weights::Impl& impl) 
     if (impl.shapes[i] != s.shape) {
       return fail("tensor '" + impl.names[i] + "': shape " + shape_str(impl.shapes[i]) + ", the config implies " + shape_str(s.shape));
     }
+    if (s.shape.size() < 2 && dtypes[i] != DType::f32) {
+      return fail("tensor '" + impl.names[i] + "': dtype " + dtype_name(dtypes[i]) +
+                  ", but 1-D tensors (norms, biases) are always f32 (SPEC.md §5)");
+    }
     roles[i] = s.role;
   }
 

@@ -103,7 +103,7 @@ TEST_P(KernelTest, SwigluMatchesReference) {
   ref::linear(x.data(), w1.data(), nullptr, g.data(), 1, n, k);
   ref::linear(x.data(), w2.data(), nullptr, u.data(), 1, n, k);
   ref::silu(g.data(), n);
-  matvec_swiglu(w1.data(), w2.data(), k, x.data(), h.data(), n, k, 2);
+  matvec_swiglu(f32_matrix(w1.data(), n, k), f32_matrix(w2.data(), n, k), x.data(), h.data(), 2);
   for (int i = 0; i < n; ++i) ASSERT_NEAR(h[i], g[i] * u[i], 1e-5 * (1.0 + std::fabs(g[i] * u[i]))) << i;
 }
 
@@ -200,7 +200,7 @@ TEST_P(KernelTest, ResultsDoNotDependOnThreadCount) {
   for (int threads : {1, 2, 3}) {
     std::vector<float> y(size_t(m) * n), h(n), y1(n);
     linear(x.data(), k, w.data(), k, nullptr, y.data(), n, m, n, k, threads);
-    matvec_swiglu(w.data(), w2.data(), k, x.data(), h.data(), n, k, threads);
+    matvec_swiglu(f32_matrix(w.data(), n, k), f32_matrix(w2.data(), n, k), x.data(), h.data(), threads);
     matvec(w.data(), k, x.data(), nullptr, y1.data(), n, k, threads);
     h.insert(h.end(), y1.begin(), y1.end());
     // attention: many queries and one query

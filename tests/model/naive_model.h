@@ -16,9 +16,10 @@ namespace mm::naive {
 
 using Mat = std::vector<float>;  // row-major
 
-inline Mat linear(const Mat& x, int m, int k, const float* w, const float* b, int n) {
+// Weights of the naive model are f32 (it runs models bound from f32 TensorMaps).
+inline Mat linear(const Mat& x, int m, int k, const kernels::Matrix& w, const float* b, int n) {
   Mat y(size_t(m) * n);
-  kernels::ref::linear(x.data(), w, b, y.data(), m, n, k);
+  kernels::ref::linear(x.data(), w.f32(), b, y.data(), m, n, k);
   return y;
 }
 
@@ -133,7 +134,7 @@ inline Mat forward(const Model& model, const Condition& cond, const std::vector<
   const int C = d.n_embd, T = int(tokens.size());
   Mat h(size_t(T) * C);
   for (int t = 0; t < T; ++t) {
-    std::memcpy(&h[size_t(t) * C], model.weights().decoder.wte + int64_t(tokens[t]) * C, sizeof(float) * C);
+    std::memcpy(&h[size_t(t) * C], model.weights().decoder.wte.f32() + int64_t(tokens[t]) * C, sizeof(float) * C);
   }
   level(model, 0, cond.data, cond.n_tokens, h, T, offset);
   Mat a = rmsnorm(h, T, C, model.weights().decoder.ln_f, d.norm_eps);
@@ -166,7 +167,7 @@ inline Mat encode(const Model& model, const std::vector<float>& points, int n, M
     for (int c = 0; c < e.point_feats; ++c) f[3 + 6 * e.n_freqs + c] = p[3 + c];
   }
   Mat data = linear(feat, n, F, w.input_proj_w, w.input_proj_b, W);
-  Mat x(w.query, w.query + size_t(Q) * W);
+  Mat x(w.query.f32(), w.query.f32() + size_t(Q) * W);
   Mat q = linear(layernorm(x, Q, W, w.x_ln_1_w, w.x_ln_1_b, e.norm_eps), Q, W, w.x_c_q, nullptr, W);
   Mat kv = linear(layernorm(data, n, W, w.x_ln_2_w, w.x_ln_2_b, e.norm_eps), n, W, w.x_c_kv, nullptr, 2 * W);
   Mat kk(size_t(n) * W), vv(size_t(n) * W);

@@ -1,19 +1,25 @@
 // CPU kernels of the inference engine: matrix products, norms, RoPE, softmax, activations,
-// attention. f32 everywhere.
+// attention. Activations are f32; weights are read in their stored dtype (f32, f16, bf16, q8_0).
 //
 // Conventions (stated once, used by every kernel):
 // - Matrices are row-major, last index fastest; shapes are written outer-to-inner, e.g. (m, k).
 // - A Linear weight is stored (out, in) as in PyTorch, so `linear` computes y = x · wᵀ + b.
-//   Weights are read in place (from the mmap); the GEMM packs panels on the fly.
+//   Weights are read in place (from the mmap) through a typed `Matrix` view; the GEMM converts
+//   to f32 while it packs its panels (never a widened copy of a whole matrix). f16 and bf16 rows
+//   are widened in registers and summed in the f32 order, so their products equal, bit for bit,
+//   those of the same matrix widened to f32. q8_0 products quantize the activation once per call
+//   to blocks of 32 (one f32 scale, 32 int8) and sum integer dot products per block.
 // - Every kernel that takes `n_threads` opens its own OpenMP parallel region. Work is split so that
 //   each output element is computed by exactly one thread in a fixed order: results are bitwise
 //   identical for any thread count.
-// - The instruction set (AVX-512, AVX2+FMA or portable C++) is chosen at run time from what the CPU
+// - The instruction set (AVX-512, AVX2+FMA+F16C or portable C++) is chosen at run time from what the CPU
 //   supports; `set_isa` lets tests and benchmarks force a lower one. The scalar references the
 //   optimised kernels are tested against live in reference.h.
 #pragma once
 
 #include <cstdint>
+
+#include "meshmosaic/kernels/dtype.h"
 
 namespace mm::kernels {
 
@@ -27,21 +33,55 @@ Isa active_isa();
 void set_isa(Isa isa);
 const char* isa_name(Isa isa);
 
+// ---- typed matrices ------------------------------------------------------------------------------
+
+// A read-only (rows, cols) matrix of any dtype; row r starts row_stride elements after row r − 1
+// (for q8_0, cols and row_stride are multiples of 32: rows are whole blocks).
+struct Matrix {
+  DType dtype = DType::f32;
+  const void* data = nullptr;
+  int64_t rows = 0, cols = 0, row_stride = 0;
+
+  explicit operator bool() const { return data != nullptr; }
+  int64_t row_bytes() const { return dtype_row_bytes(dtype, row_stride); }
+  const void* row(int64_t r) const { return static_cast<const char*>(data) + r * row_bytes(); }
+  // The data when the dtype is f32, else nullptr.
+  const float* f32() const { return dtype == DType::f32 ? static_cast<const float*>(data) : nullptr; }
+  // Bytes a full pass over the matrix reads.
+  int64_t n_bytes() const { return rows * dtype_row_bytes(dtype, cols); }
+};
+
+// A view of f32 data; row_stride 0 means cols.
+inline Matrix f32_matrix(const float* data, int64_t rows, int64_t cols, int64_t row_stride = 0) {
+  return {DType::f32, data, rows, cols, row_stride ? row_stride : cols};
+}
+
+// Row r of w as cols floats (embedding lookups, learned queries).
+void row_to_f32(const Matrix& w, int64_t r, float* out);
+
 // ---- matrix products ------------------------------------------------------------------------------
 
 // y (m, n) = x (m, k) · wᵀ + bias, with w (n, k) [a Linear weight] and bias (n) or null.
-// Row strides ldx, ldw, ldy are in elements. With `accumulate`, y += x · wᵀ + bias instead.
+// Row strides ldx, ldy are in elements. With `accumulate`, y += x · wᵀ + bias instead.
 // m == 1 goes to `matvec`; otherwise a packed, cache-blocked GEMM.
-void linear(const float* x, int64_t ldx, const float* w, int64_t ldw, const float* bias, float* y,
-            int64_t ldy, int m, int n, int k, int n_threads, bool accumulate = false);
+void linear(const float* x, int64_t ldx, const Matrix& w, const float* bias, float* y, int64_t ldy,
+            int m, int n_threads, bool accumulate = false);
+// The same on an f32 weight w (n, k) with row stride ldw.
+inline void linear(const float* x, int64_t ldx, const float* w, int64_t ldw, const float* bias, float* y,
+                   int64_t ldy, int m, int n, int k, int n_threads, bool accumulate = false) {
+  linear(x, ldx, f32_matrix(w, n, k, ldw), bias, y, ldy, m, n_threads, accumulate);
+}
 
 // y (n) = w (n, k) · x (k) + bias. Memory-bound: streams w once, parallel over rows.
-void matvec(const float* w, int64_t ldw, const float* x, const float* bias, float* y, int n, int k,
-            int n_threads, bool accumulate = false);
+void matvec(const Matrix& w, const float* x, const float* bias, float* y, int n_threads,
+            bool accumulate = false);
+inline void matvec(const float* w, int64_t ldw, const float* x, const float* bias, float* y, int n, int k,
+                   int n_threads, bool accumulate = false) {
+  matvec(f32_matrix(w, n, k, ldw), x, bias, y, n_threads, accumulate);
+}
 
-// Fused SwiGLU of one vector: h (n) = SiLU(w1 · x) ⊙ (w2 · x), w1 and w2 (n, k).
-void matvec_swiglu(const float* w1, const float* w2, int64_t ldw, const float* x, float* h, int n,
-                   int k, int n_threads);
+// Fused SwiGLU of one vector: h (n) = SiLU(w1 · x) ⊙ (w2 · x), w1 and w2 (n, k) of one dtype.
+void matvec_swiglu(const Matrix& w1, const Matrix& w2, const float* x, float* h, int n_threads);
 
 // Single-threaded GEMMs for use inside a caller's parallel region (one call per thread).
 // c (m, n) [+]= a (m, k) · bᵀ with b (n, k)            ["nt": b is a Linear weight / key matrix]

@@ -21,4 +21,9 @@ void gelu(float* x, int64_t n);
 void rope_apply(float* x, int dim, const float* cos_t, const float* sin_t);
 void attention(const AttentionArgs& args);
 
+// y (n) = w · x for a q8_0 matrix w (n, k) by its definition: x quantized per block of 32
+// (d = max|x| / 127, q = x / d rounded to nearest, ties to even), then Σ_b d_w · d_x · Σ q_w q_x,
+// summed in double.
+void matvec_q8_0(const BlockQ8_0* w, int n, int k, const float* x, float* y);
+
 }  // namespace mm::kernels::ref

@@ -1,12 +1,9 @@
 // Opens a .mmw file for the engine: the validated mapping (weights module) and a Model whose
-// weight views point straight into it (no copy) for f32 tensors. The engine computes in f32, so
-// f16, bf16 and q8_0 tensors are widened once at load into buffers the LoadedModel owns (memory
-// then grows by the f32 size of those tensors; small models such as the demo ship as f16).
+// weight views point straight into it, in the dtype each tensor is stored in. Nothing is copied
+// or widened: the resident memory of a model is about its file size.
 #pragma once
 
-#include <memory>
 #include <string>
-#include <vector>
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/model/model.h"
@@ -15,24 +12,22 @@
 
 namespace mm {
 
-using WidenedTensors = std::vector<std::unique_ptr<float[]>>;
-
-// TensorSource over an open .mmw file: f32 tensors straight from the mapping, others widened into
-// `widened` (which must outlive the model bound from this source).
+// TensorSource over an open .mmw file. Matrices are checked once more for what the kernels rely
+// on: q8_0 scales finite (a NaN or infinite scale is a model error naming the tensor and block).
 class MmwTensorSource : public TensorSource {
  public:
-  MmwTensorSource(const Weights& weights, WidenedTensors& widened) : weights_(weights), widened_(widened) {}
-  Result<const float*> f32(const std::string& name, const std::vector<int64_t>& shape) const override;
+  explicit MmwTensorSource(const Weights& weights) : weights_(weights) {}
+  Result<kernels::Matrix> matrix(const std::string& name, int64_t rows, int64_t cols) const override;
+  Result<const float*> vector(const std::string& name, int64_t n) const override;
   size_t size() const override { return weights_.tensors().size(); }
 
  private:
+  Result<const TensorView*> find(const std::string& name, const std::vector<int64_t>& shape) const;
   const Weights& weights_;
-  WidenedTensors& widened_;
 };
 
 struct LoadedModel {
-  Weights file;            // keeps the mapping alive; Model points into it
-  WidenedTensors widened;  // f32 copies of the tensors stored in another dtype
+  Weights file;  // keeps the mapping alive; Model points into it
   Model model;
 };
 

@@ -11,7 +11,7 @@
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/model/config.h"
-#include "meshmosaic/weights/dtype.h"
+#include "meshmosaic/kernels/dtype.h"
 
 namespace mm {
 

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "meshmosaic/core/random.h"
-#include "meshmosaic/weights/dtype.h"
+#include "meshmosaic/kernels/dtype.h"
 
 namespace mm {
 namespace {

@@ -1,4 +1,5 @@
-// Element types of .mmw tensors (weights-format/SPEC.md §5) and conversions to and from f32.
+// Element types of stored tensors (weights-format/SPEC.md §5) and conversions to and from f32.
+// They live with the kernels, which compute on every one of them; the .mmw format uses the same.
 #pragma once
 
 #include <cstddef>
@@ -33,6 +34,11 @@ std::optional<DType> parse_dtype(std::string_view name);
 // cannot be stored in the dtype (q8_0 needs rank >= 1 and the last dimension a multiple of 32)
 // or a dimension is negative or the size overflows.
 std::optional<uint64_t> tensor_bytes(DType dtype, std::span<const int64_t> shape);
+
+// Bytes of n consecutive elements of a row (for q8_0, n is a multiple of 32).
+constexpr int64_t dtype_row_bytes(DType dtype, int64_t n) {
+  return dtype == DType::f32 ? 4 * n : dtype == DType::q8_0 ? n / kQ8Block * kQ8BlockBytes : 2 * n;
+}
 
 // Scalar conversions. f32 -> f16/bf16 round to nearest even; NaN stays NaN; f16 overflow -> inf.
 float f16_to_f32(uint16_t h);

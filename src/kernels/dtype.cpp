@@ -1,4 +1,4 @@
-#include "meshmosaic/weights/dtype.h"
+#include "meshmosaic/kernels/dtype.h"
 
 #include <bit>
 #include <cmath>

@@ -1,0 +1,124 @@
+// Typed rows: conversion of f16 / bf16 / q8_0 rows to f32 (the GEMM's packing, embedding
+// lookups), the q8_0 activation quantizer and the q8_0 × q8 dot products of the decoding path.
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "internal.h"
+
+namespace mm::kernels {
+
+namespace detail {
+
+namespace {
+
+MM_TARGET_AVX2 void f16_row_avx2(const uint16_t* src, int64_t n, float* out) {
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    _mm256_storeu_ps(out + i, _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(src + i))));
+  }
+  for (; i < n; ++i) out[i] = f16_to_f32(src[i]);
+}
+
+MM_TARGET_AVX2 void bf16_row_avx2(const uint16_t* src, int64_t n, float* out) {
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m256i h = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(src + i)));
+    _mm256_storeu_ps(out + i, _mm256_castsi256_ps(_mm256_slli_epi32(h, 16)));
+  }
+  for (; i < n; ++i) out[i] = bf16_to_f32(src[i]);
+}
+
+// Σ over the blocks of d_w · d_x · (integer dot of the 32 int8 pairs). |w| ≤ 128 as unsigned
+// bytes and |x| ≤ 127, so the pairwise int16 sums of maddubs cannot saturate.
+MM_TARGET_AVX2 float dot_q8_avx2(const BlockQ8_0* w, const Q8Activation& x) {
+  const __m256i ones = _mm256_set1_epi16(1);
+  __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
+  int b = 0;
+  auto block = [&](int i) {
+    const __m256i wq = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(w[i].qs));
+    const __m256i xq = _mm256_load_si256(reinterpret_cast<const __m256i*>(x.qs + 32 * i));
+    const __m256i prod = _mm256_maddubs_epi16(_mm256_sign_epi8(wq, wq), _mm256_sign_epi8(xq, wq));
+    const __m256 sum = _mm256_cvtepi32_ps(_mm256_madd_epi16(prod, ones));
+    return _mm256_mul_ps(_mm256_set1_ps(_cvtsh_ss(w[i].d) * x.d[i]), sum);
+  };
+  for (; b + 2 <= x.n_blocks; b += 2) {
+    acc0 = _mm256_add_ps(acc0, block(b));
+    acc1 = _mm256_add_ps(acc1, block(b + 1));
+  }
+  if (b < x.n_blocks) acc0 = _mm256_add_ps(acc0, block(b));
+  return hsum256(_mm256_add_ps(acc0, acc1));
+}
+
+float dot_q8_portable(const BlockQ8_0* w, const Q8Activation& x) {
+  float acc = 0.0f;
+  for (int b = 0; b < x.n_blocks; ++b) {
+    int32_t s = 0;
+    for (int i = 0; i < kQ8Block; ++i) s += int32_t(w[b].qs[i]) * int32_t(x.qs[32 * b + i]);
+    acc += f16_to_f32(w[b].d) * x.d[b] * float(s);
+  }
+  return acc;
+}
+
+}  // namespace
+
+void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* out) {
+  const bool simd = active_isa() != Isa::portable;
+  switch (dtype) {
+    case DType::f32:
+      std::memcpy(out, static_cast<const float*>(row) + first, sizeof(float) * size_t(n));
+      return;
+    case DType::f16:
+      if (simd) {
+        f16_row_avx2(static_cast<const uint16_t*>(row) + first, n, out);
+      } else {
+        dtype_to_f32(dtype, static_cast<const uint16_t*>(row) + first, n, out);
+      }
+      return;
+    case DType::bf16:
+      if (simd) {
+        bf16_row_avx2(static_cast<const uint16_t*>(row) + first, n, out);
+      } else {
+        dtype_to_f32(dtype, static_cast<const uint16_t*>(row) + first, n, out);
+      }
+      return;
+    case DType::q8_0:
+      dtype_to_f32(dtype, static_cast<const BlockQ8_0*>(row) + first / kQ8Block, n, out);
+      return;
+  }
+}
+
+Q8Activation quantize_q8_activation(const float* x, int k, int slot) {
+  const int nb = k / kQ8Block;
+  // nb scales, then the int8 values from a 32-byte boundary.
+  const size_t d_floats = (size_t(nb) + 7) & ~size_t(7);
+  float* buf = thread_scratch(slot, d_floats + size_t(k) / 4);
+  float* d = buf;
+  auto* qs = reinterpret_cast<int8_t*>(buf + d_floats);
+  for (int b = 0; b < nb; ++b) {
+    const float* xb = x + b * kQ8Block;
+    float amax = 0.0f;
+    for (int i = 0; i < kQ8Block; ++i) amax = std::max(amax, std::fabs(xb[i]));
+    const float db = amax / 127.0f;
+    const float inv = db != 0.0f ? 1.0f / db : 0.0f;
+    d[b] = db;
+    for (int i = 0; i < kQ8Block; ++i) {
+      qs[b * kQ8Block + i] = static_cast<int8_t>(std::clamp(std::nearbyint(xb[i] * inv), -127.0f, 127.0f));
+    }
+  }
+  return {d, qs, nb};
+}
+
+void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation& x, float* out) {
+  const bool simd = active_isa() != Isa::portable;
+  for (int64_t r = 0; r < n_rows; ++r) {
+    const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
+    out[r] = simd ? dot_q8_avx2(row, x) : dot_q8_portable(row, x);
+  }
+}
+
+}  // namespace detail
+
+void row_to_f32(const Matrix& w, int64_t r, float* out) { detail::row_to_f32(w.dtype, w.row(r), 0, w.cols, out); }
+
+}  // namespace mm::kernels

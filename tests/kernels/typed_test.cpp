@@ -1,0 +1,167 @@
+// Kernels on f16 / bf16 / q8_0 matrices, for every instruction set this CPU has: f16 and bf16
+// products equal the f32 products of the widened matrix bit for bit (matrix-vector and GEMM),
+// q8_0 GEMMs equal the widened GEMM, q8_0 matrix-vector products match their definition
+// (quantized activation, integer block sums), and nothing depends on the thread count.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "meshmosaic/core/random.h"
+#include "meshmosaic/kernels/kernels.h"
+#include "meshmosaic/kernels/reference.h"
+
+namespace mm::kernels {
+namespace {
+
+std::vector<float> random_vec(size_t n, uint64_t seed, float scale = 1.0f) {
+  Rng rng(seed);
+  std::vector<float> v(n);
+  for (auto& x : v) x = static_cast<float>((rng.uniform() * 2.0 - 1.0) * scale);
+  return v;
+}
+
+// A (rows, cols) matrix stored in `dtype`, and the same values widened to f32.
+struct Stored {
+  DType dtype;
+  int64_t rows, cols;
+  std::vector<unsigned char> bytes;
+  std::vector<float> widened;
+  Matrix view() const { return {dtype, bytes.data(), rows, cols, cols}; }
+};
+
+Stored make_stored(DType dtype, int64_t rows, int64_t cols, uint64_t seed) {
+  Stored s{dtype, rows, cols, {}, {}};
+  const std::vector<float> values = random_vec(size_t(rows * cols), seed);
+  s.bytes.resize(size_t(*tensor_bytes(dtype, std::vector<int64_t>{rows, cols})));
+  f32_to_dtype(dtype, values.data(), rows * cols, s.bytes.data());
+  s.widened.resize(values.size());
+  dtype_to_f32(dtype, s.bytes.data(), rows * cols, s.widened.data());
+  return s;
+}
+
+class TypedTest : public ::testing::TestWithParam<Isa> {
+ protected:
+  void SetUp() override {
+    if (static_cast<int>(GetParam()) > static_cast<int>(best_isa())) GTEST_SKIP() << "CPU lacks " << isa_name(GetParam());
+    set_isa(GetParam());
+  }
+  void TearDown() override { set_isa(best_isa()); }
+};
+
+TEST_P(TypedTest, RowsConvertExactly) {
+  for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
+    const Stored s = make_stored(dtype, 5, 96, 3);
+    std::vector<float> row(96);
+    for (int64_t r = 0; r < 5; ++r) {
+      row_to_f32(s.view(), r, row.data());
+      ASSERT_EQ(row, std::vector<float>(s.widened.begin() + r * 96, s.widened.begin() + (r + 1) * 96)) << dtype_name(dtype);
+    }
+  }
+}
+
+TEST_P(TypedTest, HalfPrecisionMatvecEqualsWidened) {
+  // Short rows (prefetching path), rows with tails of every kind, long rows.
+  const int shapes[][2] = {{1, 1}, {37, 300}, {64, 128}, {70, 17}, {9, 1000}, {130, 1280}, {5, 33}};
+  uint64_t seed = 10;
+  for (DType dtype : {DType::f16, DType::bf16}) {
+    for (const auto& sh : shapes) {
+      const int n = sh[0], k = sh[1];
+      const Stored w = make_stored(dtype, n, k, seed++);
+      const auto x = random_vec(size_t(k), seed++);
+      const auto bias = random_vec(size_t(n), seed++);
+      std::vector<float> got(n), want(n);
+      matvec(w.view(), x.data(), bias.data(), got.data(), 2);
+      matvec(w.widened.data(), k, x.data(), bias.data(), want.data(), n, k, 2);
+      ASSERT_EQ(got, want) << dtype_name(dtype) << " n=" << n << " k=" << k;
+    }
+  }
+}
+
+TEST_P(TypedTest, GemmOfEveryDtypeEqualsWidened) {
+  const int shapes[][3] = {{2, 33, 64}, {13, 100, 256}, {150, 70, 512}, {37, 300, 96}, {7, 5, 32}};
+  uint64_t seed = 40;
+  for (DType dtype : {DType::f16, DType::bf16, DType::q8_0}) {
+    for (const auto& sh : shapes) {
+      const int m = sh[0], n = sh[1], k = sh[2];
+      const Stored w = make_stored(dtype, n, k, seed++);
+      const auto x = random_vec(size_t(m) * k, seed++);
+      const auto bias = random_vec(size_t(n), seed++);
+      std::vector<float> got(size_t(m) * n, 0.25f), want(size_t(m) * n, 0.25f);
+      linear(x.data(), k, w.view(), bias.data(), got.data(), n, m, 2, true);
+      linear(x.data(), k, w.widened.data(), k, bias.data(), want.data(), n, m, n, k, 2, true);
+      ASSERT_EQ(got, want) << dtype_name(dtype) << " m=" << m << " n=" << n << " k=" << k;
+    }
+  }
+}
+
+TEST_P(TypedTest, Q8MatvecMatchesItsDefinition) {
+  const int shapes[][2] = {{1, 32}, {37, 320}, {64, 1280}, {130, 96}, {3, 5120}};
+  uint64_t seed = 70;
+  for (const auto& sh : shapes) {
+    const int n = sh[0], k = sh[1];
+    const Stored w = make_stored(DType::q8_0, n, k, seed++);
+    std::vector<float> x = random_vec(size_t(k), seed++, 3.0f);
+    for (int i = 0; i < 32; ++i) x[i] = 0.0f;  // an all-zero activation block
+    std::vector<float> got(n), want(n), widened(n);
+    matvec(w.view(), x.data(), nullptr, got.data(), 2);
+    ref::matvec_q8_0(reinterpret_cast<const BlockQ8_0*>(w.bytes.data()), n, k, x.data(), want.data());
+    matvec(w.widened.data(), k, x.data(), nullptr, widened.data(), n, k, 2);
+    for (int r = 0; r < n; ++r) {
+      // Against the definition: float rounding of k / 32 block terms only.
+      double mag = 0.0;
+      for (int p = 0; p < k; ++p) mag += std::fabs(double(w.widened[size_t(r) * k + p]) * x[p]);
+      ASSERT_NEAR(got[r], want[r], 1e-6 * mag + 1e-6) << "n=" << n << " k=" << k << " row " << r;
+      // Against the f32 product: within the activation's quantization error (≤ d_x / 2 per value).
+      double bound = 0.0;
+      for (int b = 0; b < k / 32; ++b) {
+        float amax = 0.0f;
+        for (int i = 0; i < 32; ++i) amax = std::max(amax, std::fabs(x[b * 32 + i]));
+        for (int i = 0; i < 32; ++i) bound += std::fabs(w.widened[size_t(r) * k + b * 32 + i]) * amax / 127.0 / 2.0;
+      }
+      ASSERT_NEAR(got[r], widened[r], bound + 1e-5 * mag + 1e-6) << "n=" << n << " k=" << k << " row " << r;
+    }
+  }
+}
+
+TEST_P(TypedTest, TypedSwigluEqualsItsParts) {
+  const int n = 77, k = 128;
+  const auto x = random_vec(k, 31);
+  for (DType dtype : {DType::f16, DType::bf16, DType::q8_0}) {
+    const Stored w1 = make_stored(dtype, n, k, 32), w2 = make_stored(dtype, n, k, 33);
+    std::vector<float> g(n), u(n), h(n);
+    matvec(w1.view(), x.data(), nullptr, g.data(), 1);
+    matvec(w2.view(), x.data(), nullptr, u.data(), 1);
+    silu_mul(g.data(), u.data(), g.data(), n);
+    matvec_swiglu(w1.view(), w2.view(), x.data(), h.data(), 2);
+    ASSERT_EQ(h, g) << dtype_name(dtype);
+  }
+}
+
+TEST_P(TypedTest, ResultsDoNotDependOnThreadCount) {
+  const int m = 40, n = 700, k = 640;
+  const auto x = random_vec(size_t(m) * k, 81);
+  for (DType dtype : {DType::f16, DType::bf16, DType::q8_0}) {
+    const Stored w = make_stored(dtype, n, k, 82), w2 = make_stored(dtype, n, k, 83);
+    std::vector<float> base;
+    for (int threads : {1, 2, 3}) {
+      std::vector<float> y(size_t(m) * n), h(n), y1(n);
+      linear(x.data(), k, w.view(), nullptr, y.data(), n, m, threads);
+      matvec_swiglu(w.view(), w2.view(), x.data(), h.data(), threads);
+      matvec(w.view(), x.data(), nullptr, y1.data(), threads);
+      y.insert(y.end(), h.begin(), h.end());
+      y.insert(y.end(), y1.begin(), y1.end());
+      if (base.empty()) {
+        base = y;
+      } else {
+        ASSERT_EQ(y, base) << dtype_name(dtype) << ", " << threads << " threads";
+      }
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(AllIsas, TypedTest, ::testing::Values(Isa::portable, Isa::avx2, Isa::avx512),
+                         [](const auto& info) { return std::string(isa_name(info.param)); });
+
+}  // namespace
+}  // namespace mm::kernels
