@@ -1,4 +1,4 @@
-// `meshmosaic-weights random | info | dump | verify | convert`: argument parsing only; the work is in
+// `meshmosaic-weights random | info | dump | verify | convert | quantize`: argument parsing only; the work is in
 // src/model/config.cpp and src/weights/.
 #include <CLI/CLI.hpp>
 
@@ -97,11 +97,17 @@ int run_verify(const std::string& path, bool quiet) {
   return 0;
 }
 
-int run_convert(const std::string& input, const std::string& dtype_text, const std::string& output) {
+// convert rewrites a file in any dtype, its own included (a byte-identical copy); quantize
+// refuses a file already stored in the requested dtype (nothing to do is a mistake there).
+int run_convert(const std::string& input, const std::string& dtype_text, const std::string& output,
+                bool refuse_same) {
   const auto dtype = mm::parse_dtype(dtype_text);
   if (!dtype) return mm::report_error(kTool, mm::usage_error("--dtype: unknown dtype '" + dtype_text + "' (f32, f16, bf16, q8_0)"));
   auto w = mm::Weights::open(input);
   if (!w.ok()) return mm::report_error(kTool, w.status());
+  if (refuse_same && mm::file_dtype(*w) == *dtype) {
+    return mm::report_error(kTool, mm::usage_error(input + ": already stored as " + dtype_text));
+  }
   const mm::Status s = mm::convert_weights(*w, *dtype, output);
   if (!s.ok()) return mm::report_error(kTool, s);
   return 0;
@@ -148,11 +154,19 @@ int main(int argc, char** argv) {
   convert->add_option("output", convert_out, "output .mmw file")->required();
   convert->add_option("--dtype", convert_dtype, "f32 | f16 | bf16 | q8_0 (1-D tensors stay f32)")->required();
 
+  std::string quantize_in, quantize_out, quantize_dtype;
+  CLI::App* quantize = app.add_subcommand("quantize", "store a model in another dtype for the engine to compute in (as convert, "
+                                                      "but a file already in that dtype is a usage error)");
+  quantize->add_option("file", quantize_in, ".mmw file")->required();
+  quantize->add_option("output", quantize_out, "output .mmw file")->required();
+  quantize->add_option("--dtype", quantize_dtype, "f16 | bf16 | q8_0 | f32 (1-D tensors stay f32)")->required();
+
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   if (random->parsed()) return run_random(ra);
   if (info->parsed()) return run_info(info_path, info_json);
   if (dump->parsed()) return run_dump(dump_path, dump_out);
   if (verify->parsed()) return run_verify(verify_path, verify_quiet);
-  if (convert->parsed()) return run_convert(convert_in, convert_dtype, convert_out);
+  if (convert->parsed()) return run_convert(convert_in, convert_dtype, convert_out, false);
+  if (quantize->parsed()) return run_convert(quantize_in, quantize_dtype, quantize_out, true);
   return mm::report_error(kTool, mm::usage_error("no subcommand (see --help)"));
 }

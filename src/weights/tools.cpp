@@ -143,6 +143,15 @@ Status convert_weights(const Weights& w, DType dtype, const std::string& path) {
   });
 }
 
+std::optional<DType> file_dtype(const Weights& w) {
+  for (DType d : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
+    bool all = true;
+    for (const TensorView& t : w.tensors()) all = all && t.dtype == storage_dtype(d, t.shape);
+    if (all) return d;
+  }
+  return std::nullopt;
+}
+
 Status dump_weights_f32(const Weights& w, const std::string& path) {
   const std::string tmp = path + ".tmp";
   std::FILE* f = std::fopen(tmp.c_str(), "wb");

@@ -181,6 +181,33 @@ TEST(MeshmosaicCli, ModelFromTheEnvironment) {
   EXPECT_EQ(explicit_model.exit_code, 0) << explicit_model.err;
 }
 
+// The demo model requantized by the user runs in its new dtype; a no-op or unknown dtype is a
+// usage error that writes nothing.
+TEST(WeightsCli, QuantizedDemoModelRuns) {
+  TempDir dir;
+  const std::string demo = std::string(MESHMOSAIC_SOURCE_DIR) + "/models/demo.mmw";
+  const std::string q8 = dir.file("demo-q8.mmw"), out = dir.file("boat.obj");
+  const RunResult same = run("meshmosaic-weights quantize " + demo + " " + q8 + " --dtype f16", dir);
+  EXPECT_EQ(same.exit_code, 1) << same.err;
+  EXPECT_EQ(count_lines(same.err), 1u) << same.err;
+  EXPECT_NE(same.err.find("already stored as f16"), std::string::npos) << same.err;
+  const RunResult unknown = run("meshmosaic-weights quantize " + demo + " " + q8 + " --dtype q4", dir);
+  EXPECT_EQ(unknown.exit_code, 1) << unknown.err;
+  EXPECT_FALSE(std::filesystem::exists(q8));
+
+  ASSERT_EQ(run("meshmosaic-weights quantize " + demo + " " + q8 + " --dtype q8_0", dir).exit_code, 0);
+  const RunResult again = run("meshmosaic-weights quantize " + q8 + " " + dir.file("x.mmw") + " --dtype q8_0", dir);
+  EXPECT_EQ(again.exit_code, 1) << again.err;
+  const RunResult info = run("meshmosaic-weights info --json " + q8, dir);
+  ASSERT_EQ(info.exit_code, 0) << info.err;
+  EXPECT_NE(info.out.find("\"q8_0\""), std::string::npos);
+  const RunResult gen = run("meshmosaic --model " + q8 + " --quiet " + testing_util::data_path("boat.obj") + " " + out, dir);
+  EXPECT_EQ(gen.exit_code, 0) << gen.err;
+  auto mesh = read_mesh(out);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_GT(mesh->n_faces(), 0u);
+}
+
 TEST(WeightsCli, ConvertErrorsLeaveNoFile) {
   TempDir dir;
   const std::string model = make_tiny_model(dir), out = dir.file("out.mmw");

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,10 @@ Status dump_weights_f32(const Weights& weights, const std::string& path);
 // cannot be stored so stay f32); config and provenance are kept, the provenance's "dtype" set.
 // Values go through f32, so f32 -> f16 -> f32 round-trips exactly what f16 holds.
 Status convert_weights(const Weights& weights, DType dtype, const std::string& path);
+
+// The dtype a file is stored "in": the first of f32, f16, bf16, q8_0 that convert_weights would
+// have given every one of its tensors (storage_dtype). nullopt for a file of mixed dtypes.
+std::optional<DType> file_dtype(const Weights& weights);
 
 // Reads every value (so it touches the whole file) and counts NaN and infinite values.
 struct TensorValueStats {
