@@ -17,6 +17,7 @@
 #include "meshmosaic/model/loader.h"
 #include "meshmosaic/model/patch_engine.h"
 #include "meshmosaic/model/session.h"
+#include "meshmosaic/weights/tools.h"
 
 namespace mm {
 
@@ -159,6 +160,8 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   const ModelConfig& c = model.config();
   const DecoderConfig& d = c.decoder;
   r.model_file_bytes = static_cast<int64_t>(loaded.file.file_size());
+  const std::optional<DType> dtype = file_dtype(loaded.file);
+  r.weights_dtype = dtype ? dtype_name(*dtype) : "mixed";
   if (o.decode_steps < 1) return usage_error("--steps must be at least 1");
   r.prefill_tokens = o.prefill_tokens > 0 ? o.prefill_tokens : d.window - d.slide + 1;
   if (r.prefill_tokens > d.window) return usage_error("--prefill-tokens is larger than the window");
@@ -226,6 +229,8 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
 
 std::string BenchResult::to_json() const {
   nlohmann::json j = {{"isa", isa},
+                      {"weights_dtype", weights_dtype},
+                      {"kv_dtype", kv_dtype},
                       {"threads", n_threads},
                       {"omp_wait_policy", omp_wait_policy},
                       {"load_average_start", load_average_start},
@@ -256,8 +261,10 @@ std::string BenchResult::to_json() const {
 std::string BenchResult::to_table() const {
   char buf[4096];
   std::ostringstream s;
-  std::snprintf(buf, sizeof(buf), "isa %s, %d threads; read bandwidth %.1f GB/s; weights read per token %.1f MB\n",
-                isa.c_str(), n_threads, read_bandwidth * 1e-9, weight_bytes_per_token * 1e-6);
+  std::snprintf(buf, sizeof(buf),
+                "isa %s, %d threads; weights %s, KV cache %s; read bandwidth %.1f GB/s; weights read per token %.1f MB\n",
+                isa.c_str(), n_threads, weights_dtype.c_str(), kv_dtype.c_str(), read_bandwidth * 1e-9,
+                weight_bytes_per_token * 1e-6);
   s << buf;
   std::snprintf(buf, sizeof(buf), "OMP_WAIT_POLICY %s; 1-min load average %.2f at start, %.2f at end\n",
                 omp_wait_policy.c_str(), load_average_start, load_average_end);

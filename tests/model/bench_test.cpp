@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "../mesh/test_util.h"
+#include "model_test_util.h"
 #include "meshmosaic/kernels/bandwidth.h"
 #include "meshmosaic/model/bench.h"
 #include "meshmosaic/weights/writer.h"
@@ -71,6 +72,35 @@ TEST(Bench, FiguresOfATinyModel) {
     EXPECT_LE(f->bandwidth_min, f->bandwidth_max);
   }
   EXPECT_NE(interleaved->to_table().find("passes over the model file"), std::string::npos);
+}
+
+// The dtype is reported and the bytes per token follow it: bf16 matrices are half of f32,
+// q8_0 matrices 34/128 (norms stay f32 in both).
+TEST(Bench, ReportsTheWeightsDtypeAndItsBytes) {
+  testing_util::TempDir dir;
+  double f32_bytes = 0.0;
+  for (DType dtype : {DType::f32, DType::bf16, DType::q8_0}) {
+    const std::string path = dir.file(std::string(dtype_name(dtype)) + ".mmw");
+    ASSERT_TRUE(write_random_weights(path, testing_util::blocked_tiny_config(), RandomInit{1}, dtype, "{}").ok());
+    BenchOptions o = tiny_options(path);
+    o.decode_steps = 9;
+    o.full_window = false;
+    auto r = run_bench(o);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    EXPECT_EQ(r->weights_dtype, dtype_name(dtype));
+    EXPECT_EQ(r->kv_dtype, "f32");
+    EXPECT_NE(r->to_table().find(std::string("weights ") + dtype_name(dtype)), std::string::npos);
+    if (dtype == DType::f32) f32_bytes = r->weight_bytes_per_token;
+    const double ratio = r->weight_bytes_per_token / f32_bytes;
+    if (dtype == DType::bf16) {
+      EXPECT_GT(ratio, 0.5);
+      EXPECT_LT(ratio, 0.52);
+    }
+    if (dtype == DType::q8_0) {
+      EXPECT_GT(ratio, 34.0 / 128);
+      EXPECT_LT(ratio, 34.0 / 128 + 0.02);
+    }
+  }
 }
 
 TEST(Bench, OptionErrors) {

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "../mesh/test_util.h"
+#include "model_test_util.h"
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/model/loader.h"
 #include "meshmosaic/model/session.h"
@@ -44,17 +45,6 @@ std::vector<std::vector<float>> run_logits(const Model& model, const ModelConfig
   return out;
 }
 
-// The tiny preset with every width a multiple of 32, so that q8_0 applies to its matrices.
-ModelConfig blocked_tiny() {
-  ModelConfig c = *preset_config("tiny");
-  c.decoder.n_embd = 32;
-  c.decoder.head_size = 16;
-  c.decoder.intermediate_size = 64;
-  c.encoder.width = 32;
-  c.encoder.cond_dim = 32;
-  return c;
-}
-
 bool points_into(const kernels::Matrix& m, const Weights& file) {
   for (const TensorView& t : file.tensors()) {
     if (t.data == m.data) return t.dtype == m.dtype;
@@ -64,7 +54,7 @@ bool points_into(const kernels::Matrix& m, const Weights& file) {
 
 TEST(LoadModel, ComputesInTheStoredDtype) {
   testing_util::TempDir dir;
-  const ModelConfig config = blocked_tiny();
+  const ModelConfig config = testing_util::blocked_tiny_config();
   for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
     SCOPED_TRACE(dtype_name(dtype));
     const std::string path = dir.file(std::string(dtype_name(dtype)) + ".mmw");
@@ -108,7 +98,7 @@ TEST(LoadModel, ComputesInTheStoredDtype) {
 
 TEST(LoadModel, RefusesANonFiniteQ8Scale) {
   testing_util::TempDir dir;
-  const ModelConfig config = blocked_tiny();
+  const ModelConfig config = testing_util::blocked_tiny_config();
   const std::string path = dir.file("nan.mmw");
   ASSERT_TRUE(write_random_weights(path, config, RandomInit{5}, DType::q8_0, "{}").ok());
   uint64_t offset = 0;  // of the first block of lm_head in the file

@@ -35,6 +35,8 @@ struct DecodeFigure {
 
 struct BenchResult {
   std::string isa;
+  std::string weights_dtype;          // the file's dtype (file_dtype), or "mixed"
+  std::string kv_dtype = "f32";       // of the KV cache
   int n_threads = 1;
   std::string omp_wait_policy;        // OMP_WAIT_POLICY as set in the environment, or "default"
   double load_average_start = 0.0;    // 1-minute load average of the machine before and after
