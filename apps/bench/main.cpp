@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1 << 24));
   app.add_option("--points", o.n_points, "points of the encoder input (default: the config's)")->check(CLI::Range(1, 1 << 24));
   app.add_flag("--no-full-window", no_full, "skip the full-window decoding figure (it needs a window-long prefill)");
+  app.add_option("--kv-type", o.kv_dtype, "KV cache dtype: f32 (default) | f16");
   app.add_option("--isa", isa, "force the kernels' instruction set: avx512 | avx2 | portable");
   app.add_flag("--json", json, "print one JSON object instead of the table");
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;

@@ -20,54 +20,59 @@ constexpr int kQueryBlock = 60;    // multiple of the GEMM MR (12 and 6)
 constexpr int kSmallQueries = 8;   // below this, the per-query path
 enum ScratchSlotId { kSlotScores = 2 };
 
-// out (dim) = Σ_j p[j] · v(j, :), v row stride v_row.
+// out (dim) = Σ_j p[j] · v(j, :), v row stride v_row, v of element type E.
 // 128 dims (8 zmm accumulators) per pass over the rows of v: for DeepMesh's head size the values
 // are streamed once, each row's two 256-byte halves read back to back (a decoding step at a full
 // window reads ~0.8 GB of cache per token, most of it here and in the score dot products).
-template <int W>
-MM_TARGET_AVX512 inline void weighted_sum_cols_avx512(const float* p, const float* v, int64_t v_row, int n,
+template <class E, int W>
+MM_TARGET_AVX512 inline void weighted_sum_cols_avx512(const float* p, const typename E::T* v, int64_t v_row, int n,
                                                       float* out) {
   __m512 acc[W];
   for (int c = 0; c < W; ++c) acc[c] = _mm512_setzero_ps();
   // Rows a few (≥ 2 KB) ahead are prefetched: the hardware prefetchers alone fall short (see dot_rows).
-  const int64_t ahead = std::max<int64_t>(1, 2048 / (64 * W)) * v_row;
+  constexpr int64_t kRowBytes = int64_t(sizeof(typename E::T)) * 16 * W;
+  constexpr int kLine = 64 / sizeof(typename E::T);  // elements per cache line
+  const int64_t ahead = std::max<int64_t>(1, 2048 / kRowBytes) * v_row;
   for (int j = 0; j < n; ++j, v += v_row) {
     const __m512 pj = _mm512_set1_ps(p[j]);
-    for (int c = 0; c < W; ++c) _mm_prefetch(reinterpret_cast<const char*>(v + ahead + 16 * c), _MM_HINT_T0);
-    for (int c = 0; c < W; ++c) acc[c] = _mm512_fmadd_ps(pj, _mm512_loadu_ps(v + 16 * c), acc[c]);
+    for (int c = 0; c < 16 * W; c += kLine) _mm_prefetch(reinterpret_cast<const char*>(v + ahead + c), _MM_HINT_T0);
+    for (int c = 0; c < W; ++c) acc[c] = _mm512_fmadd_ps(pj, E::load16(v + 16 * c), acc[c]);
   }
   for (int c = 0; c < W; ++c) _mm512_storeu_ps(out + 16 * c, acc[c]);
 }
 
-MM_TARGET_AVX512 void weighted_sum_avx512(const float* p, const float* v, int64_t v_row, int n,
-                                          int dim, float* out) {
+template <class E>
+MM_TARGET_AVX512 void weighted_sum_avx512(const float* p, const typename E::T* v, int64_t v_row, int n, int dim,
+                                          float* out) {
   int d0 = 0;
-  for (; d0 + 128 <= dim; d0 += 128) weighted_sum_cols_avx512<8>(p, v + d0, v_row, n, out + d0);
-  for (; d0 + 64 <= dim; d0 += 64) weighted_sum_cols_avx512<4>(p, v + d0, v_row, n, out + d0);
+  for (; d0 + 128 <= dim; d0 += 128) weighted_sum_cols_avx512<E, 8>(p, v + d0, v_row, n, out + d0);
+  for (; d0 + 64 <= dim; d0 += 64) weighted_sum_cols_avx512<E, 4>(p, v + d0, v_row, n, out + d0);
   for (; d0 < dim; d0 += 16) {
-    const __mmask16 mask = static_cast<__mmask16>(dim - d0 >= 16 ? 0xffffu : (1u << (dim - d0)) - 1u);
+    const int width = std::min(16, dim - d0);
+    const __mmask16 mask = static_cast<__mmask16>(width == 16 ? 0xffffu : (1u << width) - 1u);
     __m512 acc = _mm512_setzero_ps();
-    const float* vj = v + d0;
+    const typename E::T* vj = v + d0;
     for (int j = 0; j < n; ++j, vj += v_row) {
-      acc = _mm512_fmadd_ps(_mm512_set1_ps(p[j]), _mm512_maskz_loadu_ps(mask, vj), acc);
+      acc = _mm512_fmadd_ps(_mm512_set1_ps(p[j]), detail::load_tail16<E>(vj, width, mask), acc);
     }
     _mm512_mask_storeu_ps(out + d0, mask, acc);
   }
 }
 
-MM_TARGET_AVX2 void weighted_sum_avx2(const float* p, const float* v, int64_t v_row, int n, int dim,
+template <class E>
+MM_TARGET_AVX2 void weighted_sum_avx2(const float* p, const typename E::T* v, int64_t v_row, int n, int dim,
                                       float* out) {
   int d0 = 0;
   for (; d0 + 32 <= dim; d0 += 32) {
     __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
     __m256 acc2 = _mm256_setzero_ps(), acc3 = _mm256_setzero_ps();
-    const float* vj = v + d0;
+    const typename E::T* vj = v + d0;
     for (int j = 0; j < n; ++j, vj += v_row) {
       const __m256 pj = _mm256_set1_ps(p[j]);
-      acc0 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj), acc0);
-      acc1 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 8), acc1);
-      acc2 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 16), acc2);
-      acc3 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 24), acc3);
+      acc0 = _mm256_fmadd_ps(pj, E::load8(vj), acc0);
+      acc1 = _mm256_fmadd_ps(pj, E::load8(vj + 8), acc1);
+      acc2 = _mm256_fmadd_ps(pj, E::load8(vj + 16), acc2);
+      acc3 = _mm256_fmadd_ps(pj, E::load8(vj + 24), acc3);
     }
     _mm256_storeu_ps(out + d0, acc0);
     _mm256_storeu_ps(out + d0 + 8, acc1);
@@ -76,23 +81,35 @@ MM_TARGET_AVX2 void weighted_sum_avx2(const float* p, const float* v, int64_t v_
   }
   for (; d0 < dim; ++d0) {
     float acc = 0.0f;
-    for (int j = 0; j < n; ++j) acc += p[j] * v[j * v_row + d0];
+    for (int j = 0; j < n; ++j) acc = std::fma(p[j], E::scalar(v + j * v_row + d0), acc);
     out[d0] = acc;
   }
 }
 
-void weighted_sum(const float* p, const float* v, int64_t v_row, int n, int dim, float* out) {
-  switch (active_isa()) {
-    case Isa::avx512: weighted_sum_avx512(p, v, v_row, n, dim, out); return;
-    case Isa::avx2: weighted_sum_avx2(p, v, v_row, n, dim, out); return;
-    case Isa::portable: break;
-  }
+template <class E>
+void weighted_sum_portable(const float* p, const typename E::T* v, int64_t v_row, int n, int dim, float* out) {
   for (int d = 0; d < dim; ++d) out[d] = 0.0f;
   for (int j = 0; j < n; ++j) {
     const float pj = p[j];
-    const float* vj = v + j * v_row;
-    for (int d = 0; d < dim; ++d) out[d] += pj * vj[d];
+    const typename E::T* vj = v + j * v_row;
+    for (int d = 0; d < dim; ++d) out[d] = std::fma(pj, E::scalar(vj + d), out[d]);
   }
+}
+
+template <class E>
+void weighted_sum(const float* p, const typename E::T* v, int64_t v_row, int n, int dim, float* out) {
+  switch (active_isa()) {
+    case Isa::avx512: weighted_sum_avx512<E>(p, v, v_row, n, dim, out); return;
+    case Isa::avx2: weighted_sum_avx2<E>(p, v, v_row, n, dim, out); return;
+    case Isa::portable: break;
+  }
+  weighted_sum_portable<E>(p, v, v_row, n, dim, out);
+}
+
+// Head h's keys or values as a matrix of n rows.
+Matrix head_rows(const AttentionArgs& a, const void* base, int64_t row, int64_t head, int h, int64_t n) {
+  const int64_t elem = a.kv_dtype == DType::f32 ? 4 : 2;
+  return {a.kv_dtype, static_cast<const char*>(base) + h * head * elem, n, a.head_dim, row};
 }
 
 inline int visible_keys(const AttentionArgs& a, int i) {
@@ -107,10 +124,15 @@ void attend_one(const AttentionArgs& a, int h, int i, float* scores) {
     std::memset(o, 0, sizeof(float) * a.head_dim);
     return;
   }
-  detail::dot_rows(a.k + h * a.k_head, a.k_row, q, a.head_dim, n_vis, scores);
+  detail::dot_rows(head_rows(a, a.k, a.k_row, a.k_head, h, n_vis), 0, n_vis, q, {}, scores);
   for (int j = 0; j < n_vis; ++j) scores[j] *= a.scale;
   softmax(scores, n_vis);
-  weighted_sum(scores, a.v + h * a.v_head, a.v_row, n_vis, a.head_dim, o);
+  const Matrix v = head_rows(a, a.v, a.v_row, a.v_head, h, n_vis);
+  if (a.kv_dtype == DType::f16) {
+    weighted_sum<detail::F16>(scores, static_cast<const uint16_t*>(v.data), a.v_row, n_vis, a.head_dim, o);
+  } else {
+    weighted_sum<detail::F32>(scores, static_cast<const float*>(v.data), a.v_row, n_vis, a.head_dim, o);
+  }
 }
 
 void attend_block(const AttentionArgs& a, int h, int i0, int bq, float* scores) {
@@ -121,8 +143,8 @@ void attend_block(const AttentionArgs& a, int h, int i0, int bq, float* scores) 
     return;
   }
   // scores (bq, n_vis_max) = Q (bq, d) · K (n_vis_max, d)ᵀ
-  gemm_nt_serial(a.q + i0 * a.q_row + h * a.q_head, a.q_row, a.k + h * a.k_head, a.k_row, nullptr,
-                 scores, n_vis_max, bq, n_vis_max, a.head_dim, false);
+  gemm_nt_serial(a.q + i0 * a.q_row + h * a.q_head, a.q_row, head_rows(a, a.k, a.k_row, a.k_head, h, n_vis_max),
+                 nullptr, scores, n_vis_max, bq, false);
   for (int r = 0; r < bq; ++r) {
     float* s = scores + int64_t(r) * n_vis_max;
     const int n_vis = visible_keys(a, i0 + r);
@@ -131,8 +153,7 @@ void attend_block(const AttentionArgs& a, int h, int i0, int bq, float* scores) 
     for (int j = std::max(n_vis, 0); j < n_vis_max; ++j) s[j] = 0.0f;
   }
   // out (bq, d) = P (bq, n_vis_max) · V (n_vis_max, d)
-  gemm_nn_serial(scores, n_vis_max, a.v + h * a.v_head, a.v_row, o, a.out_row, bq, a.head_dim,
-                 n_vis_max, false);
+  gemm_nn_serial(scores, n_vis_max, head_rows(a, a.v, a.v_row, a.v_head, h, n_vis_max), o, a.out_row, bq, false);
 }
 
 }  // namespace

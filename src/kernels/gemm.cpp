@@ -10,12 +10,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <type_traits>
 
 #include "internal.h"
 
 namespace mm::kernels {
 
+using detail::BF16;
+using detail::F16;
+using detail::F32;
+using detail::load_tail16;
 using detail::split_range;
 using detail::thread_scratch;
 
@@ -273,51 +276,6 @@ void gemm_serial(BLayout layout, const float* a, int64_t lda, const Matrix& b, c
 
 // ---- matrix-vector ------------------------------------------------------------------------------
 
-// Element types of the dot products, widened in registers: every type yields the f32 values of
-// its elements, so a product in any of them sums exactly what the f32 product of the widened
-// matrix sums, in the same order. Scalar steps are explicit fma: left to the compiler, a product
-// and its sum are fused in one instantiation and not in another.
-struct F32 {
-  using T = float;
-  MM_TARGET_AVX512 static __m512 load16(const T* p) { return _mm512_loadu_ps(p); }
-  MM_TARGET_AVX2 static __m256 load8(const T* p) { return _mm256_loadu_ps(p); }
-  static float scalar(const T* p) { return *p; }
-};
-struct F16 {
-  using T = uint16_t;
-  MM_TARGET_AVX512 static __m512 load16(const T* p) {
-    return _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
-  }
-  MM_TARGET_AVX2 static __m256 load8(const T* p) {
-    return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
-  }
-  static float scalar(const T* p) { return f16_to_f32(*p); }
-};
-struct BF16 {
-  using T = uint16_t;
-  MM_TARGET_AVX512 static __m512 load16(const T* p) {
-    const __m512i h = _mm512_cvtepu16_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
-    return _mm512_castsi512_ps(_mm512_slli_epi32(h, 16));
-  }
-  MM_TARGET_AVX2 static __m256 load8(const T* p) {
-    const __m256i h = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
-    return _mm256_castsi256_ps(_mm256_slli_epi32(h, 16));
-  }
-  static float scalar(const T* p) { return bf16_to_f32(*p); }
-};
-
-// The last n < 16 elements at p, zeros past them.
-template <class E>
-MM_TARGET_AVX512 inline __m512 load_tail16(const typename E::T* p, int n, __mmask16 mask) {
-  if constexpr (std::is_same_v<E, F32>) {
-    return _mm512_maskz_loadu_ps(mask, p);
-  } else {
-    alignas(64) float buf[16] = {};
-    for (int i = 0; i < n; ++i) buf[i] = E::scalar(p + i);
-    return _mm512_load_ps(buf);
-  }
-}
-
 // R dot products w(r, :) · x. Per row: two accumulators over 32-wide steps, then a 16-wide step,
 // then a masked tail; the order is the same for every R (so results do not depend on R).
 // With PF, `ahead` (the same rows some way further down) is prefetched as w is read.
@@ -479,6 +437,15 @@ void gemm_nt_serial(const float* a, int64_t lda, const float* b, int64_t ldb, co
 void gemm_nn_serial(const float* a, int64_t lda, const float* b, int64_t ldb, float* c, int64_t ldc,
                     int m, int n, int k, bool accumulate) {
   gemm_serial(BLayout::nn, a, lda, f32_matrix(b, k, n, ldb), nullptr, c, ldc, m, n, k, accumulate);
+}
+
+void gemm_nt_serial(const float* a, int64_t lda, const Matrix& b, const float* bias, float* c, int64_t ldc, int m,
+                    bool accumulate) {
+  gemm_serial(BLayout::nt, a, lda, b, bias, c, ldc, m, int(b.rows), int(b.cols), accumulate);
+}
+
+void gemm_nn_serial(const float* a, int64_t lda, const Matrix& b, float* c, int64_t ldc, int m, bool accumulate) {
+  gemm_serial(BLayout::nn, a, lda, b, nullptr, c, ldc, m, int(b.cols), int(b.rows), accumulate);
 }
 
 namespace {

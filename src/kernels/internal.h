@@ -12,6 +12,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <type_traits>
 
 #include "meshmosaic/kernels/kernels.h"
 
@@ -103,6 +104,51 @@ void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const
 // n values of a row of `dtype` starting at element `first` (for q8_0, first and n multiples of
 // 32) converted to f32: exact, as dtype_to_f32.
 void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* out);
+
+// Element types of the typed kernels, widened in registers: every type yields the f32 values of
+// its elements, so a product in any of them sums exactly what the f32 product of the widened
+// matrix sums, in the same order. Scalar steps in those kernels are explicit fma: left to the
+// compiler, a product and its sum are fused in one instantiation and not in another.
+struct F32 {
+  using T = float;
+  MM_TARGET_AVX512 static __m512 load16(const T* p) { return _mm512_loadu_ps(p); }
+  MM_TARGET_AVX2 static __m256 load8(const T* p) { return _mm256_loadu_ps(p); }
+  static float scalar(const T* p) { return *p; }
+};
+struct F16 {
+  using T = uint16_t;
+  MM_TARGET_AVX512 static __m512 load16(const T* p) {
+    return _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+  }
+  MM_TARGET_AVX2 static __m256 load8(const T* p) {
+    return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+  }
+  static float scalar(const T* p) { return f16_to_f32(*p); }
+};
+struct BF16 {
+  using T = uint16_t;
+  MM_TARGET_AVX512 static __m512 load16(const T* p) {
+    const __m512i h = _mm512_cvtepu16_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+    return _mm512_castsi512_ps(_mm512_slli_epi32(h, 16));
+  }
+  MM_TARGET_AVX2 static __m256 load8(const T* p) {
+    const __m256i h = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+    return _mm256_castsi256_ps(_mm256_slli_epi32(h, 16));
+  }
+  static float scalar(const T* p) { return bf16_to_f32(*p); }
+};
+
+// The last n < 16 elements at p, zeros past them.
+template <class E>
+MM_TARGET_AVX512 inline __m512 load_tail16(const typename E::T* p, int n, __mmask16 mask) {
+  if constexpr (std::is_same_v<E, F32>) {
+    return _mm512_maskz_loadu_ps(mask, p);
+  } else {
+    alignas(64) float buf[16] = {};
+    for (int i = 0; i < n; ++i) buf[i] = E::scalar(p + i);
+    return _mm512_load_ps(buf);
+  }
+}
 
 // Scalar exp with the same accuracy class, for the portable path and for loose ends.
 float exp_scalar(float x);

@@ -84,6 +84,16 @@ void rope_apply(float* x, int dim, const float* cos_t, const float* sin_t) {
   }
 }
 
+namespace {
+
+// Element i of a key or value buffer (f32 or f16).
+double kv_at(const AttentionArgs& a, const void* base, int64_t i) {
+  if (a.kv_dtype == DType::f16) return f16_to_f32(static_cast<const uint16_t*>(base)[i]);
+  return static_cast<const float*>(base)[i];
+}
+
+}  // namespace
+
 void attention(const AttentionArgs& a) {
   std::vector<double> s(a.n_kv);
   for (int h = 0; h < a.n_head; ++h) {
@@ -92,9 +102,9 @@ void attention(const AttentionArgs& a) {
       const int n_vis = a.causal ? std::min(a.n_kv, i + (a.n_kv - a.n_q) + 1) : a.n_kv;
       double mx = -INFINITY;
       for (int j = 0; j < n_vis; ++j) {
-        const float* k = a.k + j * a.k_row + h * a.k_head;
+        const int64_t k0 = j * a.k_row + h * a.k_head;
         double d = 0.0;
-        for (int t = 0; t < a.head_dim; ++t) d += double(q[t]) * k[t];
+        for (int t = 0; t < a.head_dim; ++t) d += double(q[t]) * kv_at(a, a.k, k0 + t);
         s[j] = d * a.scale;
         mx = std::max(mx, s[j]);
       }
@@ -106,7 +116,7 @@ void attention(const AttentionArgs& a) {
       float* o = a.out + i * a.out_row + h * a.out_head;
       for (int t = 0; t < a.head_dim; ++t) {
         double acc = 0.0;
-        for (int j = 0; j < n_vis; ++j) acc += s[j] * a.v[j * a.v_row + h * a.v_head + t];
+        for (int j = 0; j < n_vis; ++j) acc += s[j] * kv_at(a, a.v, j * a.v_row + h * a.v_head + t);
         o[t] = static_cast<float>(acc / sum);
       }
     }

@@ -184,7 +184,10 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   MM_ASSIGN_OR_RETURN(Condition cond, build_patch_condition(model, inputs, o.n_threads));
   r.encoder_seconds = now_seconds() - t0;
 
-  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads));
+  const std::optional<DType> kv = parse_dtype(o.kv_dtype);
+  if (!kv) return usage_error("--kv-type: unknown dtype '" + o.kv_dtype + "' (f32, f16)");
+  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads, *kv));
+  r.kv_dtype = dtype_name(*kv);
   const BandwidthProbe probe = model_file_probe(loaded.file, o.interleave_min_bytes, o.n_threads);
   r.bandwidth_interleaved = bool(probe);
   // Short context: from [BOS].

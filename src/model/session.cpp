@@ -49,9 +49,16 @@ struct Buffer {
   float* get() const { return data.get(); }
 };
 
+// Uninitialised bytes, as Buffer.
+struct Bytes {
+  std::unique_ptr<unsigned char[]> data;
+  void allocate(size_t n) { data.reset(new unsigned char[n]); }
+  unsigned char* get() const { return data.get(); }
+};
+
 struct LayerCache {
-  Buffer k;  // (n_head, capacity, head_size)
-  Buffer v;  // (n_head, capacity, head_size)
+  Bytes k;  // (n_head, capacity, head_size) of the KV dtype
+  Bytes v;  // (n_head, capacity, head_size)
 };
 
 struct CondKV {
@@ -79,6 +86,8 @@ struct LevelState {
 struct Session::Impl {
   const Model* model = nullptr;
   int nt = 1;
+  DType kv_dtype = DType::f32;
+  int64_t kv_elem = 4;    // bytes per KV cache element
   int n_ctx = 0;
   std::vector<LevelState> levels;
   std::vector<int32_t> tokens;
@@ -163,8 +172,8 @@ struct Session::Impl {
     k::linear(a, C, w.attn_qkv, nullptr, qkv, 3 * C, m, nt);
     const float* cos_t = st.rope_cos.get();
     const float* sin_t = st.rope_sin.get();
-    float* kc = cache.k.get();
-    float* vc = cache.v.get();
+    unsigned char* kc = cache.k.get();
+    unsigned char* vc = cache.v.get();
 #pragma omp parallel for num_threads(nt) schedule(static) if (m >= 16)
     for (int i = 0; i < m; ++i) {
       float* row = qkv + int64_t(i) * 3 * C;
@@ -172,8 +181,8 @@ struct Session::Impl {
       for (int h = 0; h < H; ++h) {
         k::rope_apply(row + h * D, D, cos_t + int64_t(i) * half, sin_t + int64_t(i) * half);
         k::rope_apply(row + C + h * D, D, cos_t + int64_t(i) * half, sin_t + int64_t(i) * half);
-        std::memcpy(kc + (h * cap + slot) * D, row + C + h * D, sizeof(float) * D);
-        std::memcpy(vc + (h * cap + slot) * D, row + 2 * C + h * D, sizeof(float) * D);
+        f32_to_dtype(kv_dtype, row + C + h * D, D, kc + (h * cap + slot) * D * kv_elem);
+        f32_to_dtype(kv_dtype, row + 2 * C + h * D, D, vc + (h * cap + slot) * D * kv_elem);
       }
     }
     const int r0 = last_only ? m - 1 : 0;
@@ -186,6 +195,7 @@ struct Session::Impl {
     sa.head_dim = D;
     sa.scale = 1.0f / std::sqrt(float(D));
     sa.causal = true;
+    sa.kv_dtype = kv_dtype;
     sa.q = qkv + int64_t(r0) * 3 * C;
     sa.q_row = 3 * C;
     sa.q_head = D;
@@ -239,7 +249,7 @@ struct Session::Impl {
         k::linear(g.get(), I, w.mlp_w3, nullptr, x + int64_t(r) * C, C, mr, nt, true);
       }
     }
-    if (rows == 1) kv_bytes += double(t0 + 1) * 2 * C * sizeof(float) + double(n_ctx) * 2 * C * sizeof(float);
+    if (rows == 1) kv_bytes += double(t0 + 1) * 2 * C * kv_elem + double(n_ctx) * 2 * C * sizeof(float);
   }
 
   const float* h_at(const LevelState& st, int64_t t, int64_t t0) const {
@@ -330,7 +340,10 @@ Session::Session(Session&&) noexcept = default;
 Session& Session::operator=(Session&&) noexcept = default;
 Session::~Session() = default;
 
-Result<Session> Session::create(const Model& model, const Condition& condition, int n_threads) {
+Result<Session> Session::create(const Model& model, const Condition& condition, int n_threads, DType kv_dtype) {
+  if (kv_dtype != DType::f32 && kv_dtype != DType::f16) {
+    return usage_error(std::string("KV cache dtype ") + dtype_name(kv_dtype) + ": only f32 and f16 are supported");
+  }
   const ModelConfig& config = model.config();
   const DecoderConfig& d = config.decoder;
   const int C = d.n_embd, H = d.n_head, D = d.head_size;
@@ -344,6 +357,8 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
   auto impl = std::make_unique<Impl>();
   impl->model = &model;
   impl->nt = std::max(1, n_threads);
+  impl->kv_dtype = kv_dtype;
+  impl->kv_elem = kv_dtype == DType::f32 ? 4 : 2;
   impl->n_ctx = condition.n_tokens;
   impl->zeros.assign(size_t(C), 0.0f);
   impl->logits.assign(size_t(d.vocab_size), 0.0f);
@@ -371,13 +386,13 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
     st.capacity = model.level_capacity(l);
     st.shorten = d.levels[l].shorten;
     max_shorten = std::max(max_shorten, st.shorten);
-    const size_t cache_floats = size_t(H) * size_t(st.capacity) * D;
+    const size_t cache_bytes = size_t(H) * size_t(st.capacity) * D * size_t(impl->kv_elem);
     st.pre.resize(lw.pre.size());
     st.post.resize(lw.post.size());
     for (auto* caches : {&st.pre, &st.post}) {
       for (LayerCache& c : *caches) {
-        c.k.ensure(cache_floats);
-        c.v.ensure(cache_floats);
+        c.k.allocate(cache_bytes);
+        c.v.allocate(cache_bytes);
       }
     }
     for (const BlockWeights& w : lw.pre) st.cond_pre.push_back(make_cond(w));
@@ -431,6 +446,7 @@ std::span<const int32_t> Session::tokens() const { return impl_->tokens; }
 std::span<const float> Session::logits() const { return impl_->logits; }
 const Model& Session::model() const { return *impl_->model; }
 int Session::n_threads() const { return impl_->nt; }
+DType Session::kv_dtype() const { return impl_->kv_dtype; }
 double Session::last_step_kv_bytes() const { return impl_->kv_bytes; }
 
 }  // namespace mm

@@ -160,6 +160,50 @@ TEST_P(TypedTest, ResultsDoNotDependOnThreadCount) {
   }
 }
 
+// f16 keys and values give exactly what f32 keys and values holding the same values give, on the
+// single-query path and the blocked (GEMM) path, and match the reference.
+TEST_P(TypedTest, AttentionOnHalfKvEqualsWidened) {
+  uint64_t seed = 90;
+  for (int head_dim : {8, 60, 128}) {
+    for (int n_q : {1, 3, 70}) {
+      for (bool causal : {false, true}) {
+        const int n_head = 3, n_kv = 150, row = n_head * head_dim;
+        const auto q = random_vec(size_t(n_q) * row, seed++);
+        const Stored k = make_stored(DType::f16, n_kv, row, seed++), v = make_stored(DType::f16, n_kv, row, seed++);
+        AttentionArgs a;
+        a.n_q = n_q;
+        a.n_kv = n_kv;
+        a.n_head = n_head;
+        a.head_dim = head_dim;
+        a.scale = 0.2f;
+        a.causal = causal;
+        a.q = q.data();
+        a.q_row = row;
+        a.q_head = head_dim;
+        a.k_row = a.v_row = row;
+        a.k_head = a.v_head = head_dim;
+        a.out_row = row;
+        a.out_head = head_dim;
+        std::vector<float> half(size_t(n_q) * row), full(size_t(n_q) * row), want(size_t(n_q) * row);
+        a.kv_dtype = DType::f16;
+        a.k = k.bytes.data();
+        a.v = v.bytes.data();
+        a.out = half.data();
+        attention(a, 2);
+        a.out = want.data();
+        ref::attention(a);
+        a.kv_dtype = DType::f32;
+        a.k = k.widened.data();
+        a.v = v.widened.data();
+        a.out = full.data();
+        attention(a, 2);
+        ASSERT_EQ(half, full) << "head_dim " << head_dim << " n_q " << n_q << " causal " << causal;
+        for (size_t i = 0; i < half.size(); ++i) ASSERT_NEAR(half[i], want[i], 2e-5) << i;
+      }
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(AllIsas, TypedTest, ::testing::Values(Isa::portable, Isa::avx2, Isa::avx512),
                          [](const auto& info) { return std::string(isa_name(info.param)); });
 

@@ -158,24 +158,54 @@ TEST(Session, SameLogitsForAnyThreadCount) {
   const TestModel t = make_model(cfg, 10);
   const Condition cond = random_condition(t.config, 33, 11);
   const auto tokens = random_tokens(t.config, 150, 12);
-  std::vector<float> first;
-  for (int threads : {1, 2, 3}) {
-    auto session = Session::create(t.model, cond, threads);
-    ASSERT_TRUE(session.ok());
-    std::vector<float> all;
-    auto r = session->begin(std::span<const int32_t>(tokens.data(), 20));
-    ASSERT_TRUE(r.ok());
-    all.insert(all.end(), r->begin(), r->end());
-    for (size_t p = 20; p < tokens.size(); ++p) {
-      auto s = session->step(tokens[p]);
-      ASSERT_TRUE(s.ok());
-      all.insert(all.end(), s->begin(), s->end());
+  for (DType kv : {DType::f32, DType::f16}) {
+    std::vector<float> first;
+    for (int threads : {1, 2, 3}) {
+      auto session = Session::create(t.model, cond, threads, kv);
+      ASSERT_TRUE(session.ok());
+      std::vector<float> all;
+      auto r = session->begin(std::span<const int32_t>(tokens.data(), 20));
+      ASSERT_TRUE(r.ok());
+      all.insert(all.end(), r->begin(), r->end());
+      for (size_t p = 20; p < tokens.size(); ++p) {
+        auto s = session->step(tokens[p]);
+        ASSERT_TRUE(s.ok());
+        all.insert(all.end(), s->begin(), s->end());
+      }
+      if (first.empty()) {
+        first = all;
+      } else {
+        ASSERT_EQ(all, first) << threads << " threads, KV " << dtype_name(kv);
+      }
     }
-    if (first.empty()) {
-      first = all;
-    } else {
-      ASSERT_EQ(all, first) << threads << " threads";
-    }
+  }
+}
+
+// An f16 KV cache rounds keys and values as they are stored: logits stay close to the f32
+// cache's at every step, across window slides and rebuilds; other dtypes are refused.
+TEST(Session, HalfKvCacheStaysCloseAcrossSlides) {
+  const TestModel t = make_model(tiny(), 16);
+  const Condition cond = random_condition(t.config, 17, 17);
+  const auto tokens = random_tokens(t.config, 200, 18);  // window 90, slide 45: three rebuilds
+  auto full = Session::create(t.model, cond, 2, DType::f32);
+  auto half = Session::create(t.model, cond, 2, DType::f16);
+  ASSERT_TRUE(full.ok() && half.ok());
+  EXPECT_EQ(half->kv_dtype(), DType::f16);
+  const int V = t.config.decoder.vocab_size;
+  const std::span<const int32_t> prompt(tokens.data(), 10);
+  ASSERT_TRUE(full->begin(prompt).ok() && half->begin(prompt).ok());
+  double worst = 0.0;
+  for (size_t p = 10; p < tokens.size(); ++p) {
+    ASSERT_TRUE(full->step(tokens[p]).ok() && half->step(tokens[p]).ok());
+    const double err = rel_error(half->logits(), full->logits().data(), V);
+    worst = std::max(worst, err);
+    ASSERT_LT(err, 5e-3) << "position " << p;
+  }
+  EXPECT_GT(worst, 0.0);  // the cache really is f16
+  for (DType bad : {DType::bf16, DType::q8_0}) {
+    auto s = Session::create(t.model, cond, 1, bad);
+    ASSERT_FALSE(s.ok());
+    EXPECT_EQ(s.status().code(), ErrorCode::usage);
   }
 }
 

@@ -90,6 +90,10 @@ void gemm_nt_serial(const float* a, int64_t lda, const float* b, int64_t ldb, co
 // c (m, n) [+]= a (m, k) · b with b (k, n)              ["nn": b is a value matrix]
 void gemm_nn_serial(const float* a, int64_t lda, const float* b, int64_t ldb, float* c, int64_t ldc,
                     int m, int n, int k, bool accumulate);
+// The same with b of any dtype: b (n, k) for nt; b (k, n) in f32, f16 or bf16 for nn.
+void gemm_nt_serial(const float* a, int64_t lda, const Matrix& b, const float* bias, float* c, int64_t ldc, int m,
+                    bool accumulate);
+void gemm_nn_serial(const float* a, int64_t lda, const Matrix& b, float* c, int64_t ldc, int m, bool accumulate);
 
 // ---- row-wise ops (x, y: (m, n) with row stride n; in place allowed) -------------------------------
 
@@ -133,7 +137,9 @@ float round_bf16(float x);
 // (lit-gpt, Michelangelo) and per-head caches are read in place:
 //   q(i, h) = q + i·q_row + h·q_head  (head_dim values), same for k, v, out.
 // Query i attends to keys j < n_kv when not causal, to j ≤ i + (n_kv − n_q) when causal
-// (bottom-right aligned: the last query sees every key).
+// (bottom-right aligned: the last query sees every key). Keys and values are f32 or f16
+// (kv_dtype; strides in elements); an f16 K/V gives exactly what f32 K/V holding the same
+// (f16-rounded) values gives.
 struct AttentionArgs {
   int n_q = 0;
   int n_kv = 0;
@@ -143,9 +149,10 @@ struct AttentionArgs {
   bool causal = false;
   const float* q = nullptr;
   int64_t q_row = 0, q_head = 0;
-  const float* k = nullptr;
+  DType kv_dtype = DType::f32;
+  const void* k = nullptr;
   int64_t k_row = 0, k_head = 0;
-  const float* v = nullptr;
+  const void* v = nullptr;
   int64_t v_row = 0, v_head = 0;
   float* out = nullptr;
   int64_t out_row = 0, out_head = 0;

@@ -29,8 +29,11 @@ int64_t window_start(const DecoderConfig& decoder, int64_t p);
 class Session {
  public:
   // Allocates the caches (they are filled lazily) and computes the condition K/V of every block.
-  // The condition may have any number of tokens (the context length is not fixed).
-  static Result<Session> create(const Model& model, const Condition& condition, int n_threads);
+  // The condition may have any number of tokens (the context length is not fixed). The
+  // self-attention KV caches hold f32 or f16 (half the bytes read per step at long context; keys
+  // and values are rounded to f16 as they are stored, everything else stays f32).
+  static Result<Session> create(const Model& model, const Condition& condition, int n_threads,
+                                DType kv_dtype = DType::f32);
 
   Session(Session&&) noexcept;
   Session& operator=(Session&&) noexcept;
@@ -51,6 +54,7 @@ class Session {
   std::span<const float> logits() const;
   const Model& model() const;
   int n_threads() const;
+  DType kv_dtype() const;
   // Bytes of the KV cache slots read by the last single-token step (for the roofline).
   double last_step_kv_bytes() const;
 
