@@ -29,6 +29,16 @@ MM_TARGET_AVX2 void bf16_row_avx2(const uint16_t* src, int64_t n, float* out) {
   for (; i < n; ++i) out[i] = bf16_to_f32(src[i]);
 }
 
+MM_TARGET_AVX2 void q8_0_row_avx2(const BlockQ8_0* blocks, int64_t n_blocks, float* out) {
+  for (int64_t b = 0; b < n_blocks; ++b, out += kQ8Block) {
+    const __m256 d = _mm256_set1_ps(_cvtsh_ss(blocks[b].d));
+    for (int i = 0; i < kQ8Block; i += 8) {
+      const __m128i q = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(blocks[b].qs + i));
+      _mm256_storeu_ps(out + i, _mm256_mul_ps(d, _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(q))));
+    }
+  }
+}
+
 // Σ over the blocks of d_w · d_x · (integer dot of the 32 int8 pairs). |w| ≤ 128 as unsigned
 // bytes and |x| ≤ 127, so the pairwise int16 sums of maddubs cannot saturate.
 MM_TARGET_AVX2 float dot_q8_avx2(const BlockQ8_0* w, const Q8Activation& x) {
@@ -83,7 +93,11 @@ void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* o
       }
       return;
     case DType::q8_0:
-      dtype_to_f32(dtype, static_cast<const BlockQ8_0*>(row) + first / kQ8Block, n, out);
+      if (simd) {
+        q8_0_row_avx2(static_cast<const BlockQ8_0*>(row) + first / kQ8Block, n / kQ8Block, out);
+      } else {
+        dtype_to_f32(dtype, static_cast<const BlockQ8_0*>(row) + first / kQ8Block, n, out);
+      }
       return;
   }
 }
