@@ -199,6 +199,42 @@ TEST(WeightsCli, ConvertErrorsLeaveNoFile) {
   EXPECT_EQ(run("meshmosaic-weights verify -q " + out, dir).exit_code, 0);
 }
 
+TEST(BenchCli, QualityOfAnF16CopyAndErrors) {
+  TempDir dir;
+  const std::string model = make_tiny_model(dir), f16 = dir.file("f16.mmw");
+  ASSERT_FALSE(model.empty());
+  ASSERT_EQ(run("meshmosaic-weights convert " + model + " " + f16 + " --dtype f16", dir).exit_code, 0);
+  const RunResult json = run("meshmosaic-bench --quality " + model + " --model " + f16 + " --mesh " +
+                                 testing_util::data_path("boat.obj") + " --json",
+                             dir);
+  ASSERT_EQ(json.exit_code, 0) << json.err;
+  const nlohmann::json j = nlohmann::json::parse(json.out);
+  EXPECT_EQ(j.at("steps").get<int64_t>(), 190);  // the tiny preset's window 90 + 100
+  EXPECT_EQ(j.at("token_source").get<std::string>(), "mesh");
+  EXPECT_GT(j.at("mean_kl").get<double>(), 0.0);
+  const RunResult table = run("meshmosaic-bench --quality " + model + " --model " + model + " --steps 20", dir);
+  ASSERT_EQ(table.exit_code, 0) << table.err;
+  EXPECT_NE(table.out.find("agreement 1.00000 (20 of 20 steps)"), std::string::npos) << table.out;
+
+  const std::string small = dir.file("small.mmw");
+  ASSERT_EQ(run("meshmosaic-weights random --preset small -q " + small, dir).exit_code, 0);
+  struct Case {
+    std::string args;
+    int exit_code;
+  };
+  for (const Case& c : {Case{"--quality " + model + " --model " + small, 3},
+                        Case{"--quality " + dir.file("missing.mmw") + " --model " + model, 3},
+                        Case{"--quality " + model + " --model " + model + " --mesh " + dir.file("missing.obj"), 2},
+                        Case{"--model " + model + " --mesh " + testing_util::data_path("boat.obj"), 1},
+                        Case{"--quality " + model + " --model " + model + " --prefill-tokens 9", 1}}) {
+    const RunResult r = run("meshmosaic-bench " + c.args, dir);
+    EXPECT_EQ(r.exit_code, c.exit_code) << c.args << ": " << r.err;
+    EXPECT_EQ(count_lines(r.err), 1u) << r.err;
+    EXPECT_EQ(r.err.rfind("meshmosaic-bench: error: ", 0), 0u) << r.err;
+    EXPECT_EQ(r.out, "");
+  }
+}
+
 TEST(TrainsetCli, SegmentationsOracleBoundaryAndErrors) {
   TempDir dir;
   const std::string boat = testing_util::data_path("boat.obj"), out = dir.file("set.bin");
