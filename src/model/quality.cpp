@@ -331,22 +331,38 @@ std::string QualityReport::to_table() const {
     std::snprintf(buf, sizeof(buf), "input      random tokens after BOS; %d points on a sphere\n", n_points);
   }
   s << buf;
-  std::snprintf(buf, sizeof(buf), "steps      %lld teacher-forced (window %lld, slide %lld: %lld rebuild(s), the first at step %lld)\n",
-                static_cast<long long>(steps), static_cast<long long>(window), static_cast<long long>(slide),
-                static_cast<long long>(rebuilds), static_cast<long long>(first_rebuild_step));
+  std::snprintf(buf, sizeof(buf), "steps      %lld teacher-forced (window %lld, slide %lld: ", static_cast<long long>(steps),
+                static_cast<long long>(window), static_cast<long long>(slide));
+  s << buf;
+  if (rebuilds > 0) {
+    std::snprintf(buf, sizeof(buf), "%lld window rebuild(s), the first at step %lld)\n", static_cast<long long>(rebuilds),
+                  static_cast<long long>(first_rebuild_step));
+  } else {
+    std::snprintf(buf, sizeof(buf), "no window rebuild: more than %lld steps cross one)\n", static_cast<long long>(window));
+  }
   s << buf;
   std::snprintf(buf, sizeof(buf), "condition  max |diff| %.3e over (%d, %d)\n", condition_max_abs_diff, condition_tokens, condition_width);
   s << buf;
   std::snprintf(buf, sizeof(buf), "logits     max |diff| %.3e (step %lld), mean |diff| %.3e\n", max_abs_logit_diff,
                 static_cast<long long>(max_abs_logit_diff_step), mean_abs_logit_diff);
   s << buf;
-  std::snprintf(buf, sizeof(buf), "KL(ref||test)  mean %.3e, max %.3e (step %lld), mean after the first rebuild %.3e\n", mean_kl, max_kl,
-                static_cast<long long>(max_kl_step), mean_kl_after_rebuild);
+  std::snprintf(buf, sizeof(buf), "KL         KL(ref || test) mean %.3e, max %.3e (step %lld)", mean_kl, max_kl,
+                static_cast<long long>(max_kl_step));
   s << buf;
-  std::snprintf(buf, sizeof(buf), "greedy     agreement %.5f (%lld of %lld steps), first disagreement at step %lld\n", greedy_agreement,
-                static_cast<long long>(greedy_agree_steps), static_cast<long long>(steps),
-                static_cast<long long>(first_greedy_disagreement));
+  if (rebuilds > 0) {
+    std::snprintf(buf, sizeof(buf), ", mean from the first rebuild on %.3e", mean_kl_after_rebuild);
+    s << buf;
+  }
+  s << "\n";
+  std::snprintf(buf, sizeof(buf), "greedy     agreement %.5f (%lld of %lld steps)", greedy_agreement,
+                static_cast<long long>(greedy_agree_steps), static_cast<long long>(steps));
   s << buf;
+  if (first_greedy_disagreement >= 0) {
+    std::snprintf(buf, sizeof(buf), ", first disagreement at step %lld\n", static_cast<long long>(first_greedy_disagreement));
+    s << buf;
+  } else {
+    s << "\n";
+  }
   std::snprintf(buf, sizeof(buf), "top-5      mean overlap %.5f\n", top5_overlap);
   s << buf;
   return s.str();

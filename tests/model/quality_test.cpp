@@ -199,6 +199,25 @@ TEST(CompareModels, TokensAndPointsFromAMesh) {
   EXPECT_NE(r->to_table().find("greedy"), std::string::npos);
 }
 
+TEST(CompareModels, ExtensionsAreInTheCondition) {
+  TempDir dir;
+  ModelConfig c = *preset_config("tiny");
+  ASSERT_TRUE(enable_extensions(c, "gru,global,prefix").ok());
+  const std::string path = dir.file("ext.mmw");
+  ASSERT_TRUE(write_random_weights(path, c, RandomInit{3}, DType::f32, "{}").ok());
+  auto r = compare_models(options(path, convert_to(dir, path, DType::bf16)));
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->condition_tokens, c.context_tokens());  // local + global + the GRU token
+  EXPECT_EQ(r->condition_tokens, 2 * (c.encoder.n_latents + 1) + 1);
+  EXPECT_GT(r->condition_max_abs_diff, 0.0);
+  EXPECT_GT(r->mean_kl, 0.0);
+  // Against the same model without the extensions: another config.
+  auto plain = compare_models(options(path, write_tiny(dir, "plain.mmw")));
+  ASSERT_FALSE(plain.ok());
+  EXPECT_EQ(plain.status().code(), ErrorCode::model);
+  EXPECT_NE(plain.status().message().find("extensions."), std::string::npos) << plain.status().message();
+}
+
 TEST(CompareModels, Errors) {
   TempDir dir;
   const std::string path = write_tiny(dir, "tiny.mmw");
