@@ -366,6 +366,7 @@ inline void dot_rows_portable(const typename E::T* w, int64_t ldw, const float* 
 // ~55 GB/s four rows at a time against ~48 GB/s one row with prefetch.
 constexpr int kShortRow = 512;
 constexpr int64_t kPrefetchBytes = 2048;  // how far ahead of the row being read
+constexpr int64_t kHalfRowPrefetchBytes = 1024;
 
 // Rows per work chunk of the matrix-vector products: 64 rows of a 1280-wide f32 weight are 320 KB,
 // long enough to amortise taking a chunk, short enough that the chunks of a (1280..5120)-row
@@ -381,16 +382,21 @@ template <class E>
 void dot_rows_typed(const typename E::T* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out) {
   const Isa isa = active_isa();
   const int64_t row_bytes = int64_t(sizeof(typename E::T)) * std::max(k, 1);
-  const int64_t ahead = std::max<int64_t>(1, kPrefetchBytes / row_bytes) * ldw;  // short rows
+  // Short rows: prefetch the rows some way down. Long f16 / bf16 rows: one at a time with a
+  // prefetch kHalfRowPrefetchBytes ahead in the row (measured on one Zen 2 core, (5120, 1280) f16:
+  // 13.5-14 GB/s this way, 11 GB/s four rows at a time without). Long f32 rows: four at a time.
+  const bool one_row = k < kShortRow || !std::is_same_v<E, F32>;
+  const int64_t ahead = k < kShortRow ? std::max<int64_t>(1, kPrefetchBytes / row_bytes) * ldw
+                                      : kHalfRowPrefetchBytes / int64_t(sizeof(typename E::T));
   int64_t r = 0;
   if (isa == Isa::avx512) {
-    if (k < kShortRow) {
+    if (one_row) {
       for (; r < n_rows; ++r) dot_rows_avx512<E, 1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
     }
     for (; r + 4 <= n_rows; r += 4) dot_rows_avx512<E, 4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
     for (; r < n_rows; ++r) dot_rows_avx512<E, 1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
   } else if (isa == Isa::avx2) {
-    if (k < kShortRow) {
+    if (one_row) {
       for (; r < n_rows; ++r) dot_rows_avx2<E, 1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
     }
     for (; r + 4 <= n_rows; r += 4) dot_rows_avx2<E, 4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);

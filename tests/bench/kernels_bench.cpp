@@ -13,6 +13,7 @@
 #include "meshmosaic/kernels/bandwidth.h"
 
 using namespace mm::kernels;
+using mm::DType;
 
 static double now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -41,18 +42,32 @@ int main(int argc, char** argv) {
 
   const double bw = mm::kernels::measure_read_bandwidth(size_t(2) << 30, threads);
   std::printf("read bandwidth (STREAM-like, 2 GiB): %.2f GB/s\n", bw * 1e-9);
-  {
-    const int n = 5120, k = 1280, n_mats = 16;  // 420 MB of weights, far beyond the caches
-    std::vector<float> w(size_t(n) * k * n_mats, 0.01f), x(k, 1.0f), y(n);
-    for (int i = 0; i < n_mats; ++i) matvec(w.data() + size_t(i) * n * k, k, x.data(), nullptr, y.data(), n, k, threads);
-    const int reps = 5;
-    const double t0 = now();
+  // Matrix-vector products on every dtype: 16 matrices of (5120, 1280), far beyond the caches
+  // (the decoding step's pattern), and one matrix of (512, 1280), resident in L2 (arithmetic only).
+  for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
+    const int n = 5120, k = 1280, n_mats = 16;
+    const int64_t mat_bytes = int64_t(n) * dtype_row_bytes(dtype, k);
+    std::vector<float> values(size_t(n) * k);
+    for (size_t i = 0; i < values.size(); ++i) values[i] = 0.01f * float(int(i % 97) - 48);
+    std::vector<unsigned char> w(size_t(mat_bytes) * n_mats);
+    for (int i = 0; i < n_mats; ++i) f32_to_dtype(dtype, values.data(), int64_t(n) * k, w.data() + i * mat_bytes);
+    std::vector<float> x(k, 1.0f), y(n);
+    auto mat = [&](int i, int rows) { return Matrix{dtype, w.data() + i * mat_bytes, rows, k, k}; };
+    for (int i = 0; i < n_mats; ++i) matvec(mat(i, n), x.data(), nullptr, y.data(), threads);
+    int reps = 5;
+    double t0 = now();
     for (int r = 0; r < reps; ++r) {
-      for (int i = 0; i < n_mats; ++i) matvec(w.data() + size_t(i) * n * k, k, x.data(), nullptr, y.data(), n, k, threads);
+      for (int i = 0; i < n_mats; ++i) matvec(mat(i, n), x.data(), nullptr, y.data(), threads);
     }
-    const double dt = (now() - t0) / reps;
-    const double gbs = double(n) * k * n_mats * 4 / dt;
-    std::printf("matvec 16 x (%d, %d): %.2f GB/s = %.2f of the read bandwidth\n", n, k, gbs * 1e-9, gbs / bw);
+    double dt = (now() - t0) / reps;
+    const double gbs = double(mat_bytes) * n_mats / dt;
+    reps = 2000;
+    t0 = now();
+    for (int r = 0; r < reps; ++r) matvec(mat(0, 512), x.data(), nullptr, y.data(), threads);
+    const double dt_l2 = (now() - t0) / reps;
+    std::printf("matvec %-4s 16 x (%d, %d): %6.2f GB/s = %.2f of the read bandwidth, %6.1f Gelem/s; in L2 (512, %d): %6.1f Gelem/s\n",
+                dtype_name(dtype), n, k, gbs * 1e-9, gbs / bw, double(n) * k * n_mats / dt * 1e-9, k,
+                512.0 * k / dt_l2 * 1e-9);
   }
   return 0;
 }
