@@ -147,7 +147,7 @@ def blocks_to_interleaved(w, n_heads, n_parts):
     return np.ascontiguousarray(w.reshape(n_parts, n_heads, d, cols).transpose(1, 0, 2, 3).reshape(rows, cols))
 
 
-# ---- the tensor list of a config (mirror of expected_tensors in src/model/config.cpp) -------------
+# ---- the tensor list of a config (mirror of the tensor table in src/arch/tensors.cpp) -------------
 
 def hourglass_prefix(level):
     return "transformer.h" + ".hourglass" * level
@@ -261,7 +261,7 @@ def expected_tensors(config):
 
 
 def default_config():
-    """DeepMesh 0.5B (the defaults of include/meshmosaic/model/config.h), extensions off."""
+    """DeepMesh 0.5B (the defaults of include/meshmosaic/arch/config.h), extensions off."""
     return {
         "architecture": "meshmosaic-hourglass",
         "decoder": {

@@ -1,5 +1,5 @@
 // `meshmosaic-weights random | info | dump | verify | convert | quantize`: argument parsing only; the work is in
-// src/model/config.cpp and src/weights/.
+// src/arch/ and src/weights/.
 #include <CLI/CLI.hpp>
 
 #include <chrono>

@@ -14,7 +14,7 @@
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/mesh/preprocess.h"
-#include "meshmosaic/model/config.h"
+#include "meshmosaic/arch/config.h"
 #include "meshmosaic/model/loader.h"
 #include "meshmosaic/model/patch_engine.h"
 #include "meshmosaic/model/session.h"

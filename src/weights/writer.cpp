@@ -286,4 +286,19 @@ Status write_random_weights(const std::string& path, const ModelConfig& config, 
                        [&](const TensorSpec& spec, size_t, float* values) { random_tensor_values(config, init, spec, values); });
 }
 
+TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed, bool zero_extensions) {
+  TensorMap map;
+  RandomInit init;
+  init.seed = seed;
+  init.zero_extensions = zero_extensions;
+  for (const TensorSpec& s : expected_tensors(config)) {
+    TensorMap::Tensor tensor;
+    tensor.shape = s.shape;
+    tensor.data.resize(static_cast<size_t>(s.numel()));
+    random_tensor_values(config, init, s, tensor.data.data());
+    map.tensors.emplace(s.name, std::move(tensor));
+  }
+  return map;
+}
+
 }  // namespace mm

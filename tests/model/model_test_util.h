@@ -1,7 +1,7 @@
 // Configs shared by the model tests.
 #pragma once
 
-#include "meshmosaic/model/config.h"
+#include "meshmosaic/arch/config.h"
 
 namespace mm::testing_util {
 

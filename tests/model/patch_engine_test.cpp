@@ -14,6 +14,7 @@
 #include "meshmosaic/model/patch_engine.h"
 #include "meshmosaic/model/sampler.h"
 #include "meshmosaic/model/session.h"
+#include "meshmosaic/weights/writer.h"
 
 namespace mm {
 namespace {

@@ -80,6 +80,7 @@ TEST(Sampler, NonFiniteLogitsAreNeverDrawn) {
 #include "meshmosaic/model/model.h"
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/tokenizer/grammar.h"
+#include "meshmosaic/weights/writer.h"
 
 namespace mm {
 namespace {

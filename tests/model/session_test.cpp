@@ -11,6 +11,7 @@
 #include "meshmosaic/model/encoder.h"
 #include "meshmosaic/model/sampler.h"
 #include "meshmosaic/model/session.h"
+#include "meshmosaic/weights/writer.h"
 #include "naive_model.h"
 
 namespace mm {

@@ -5,7 +5,7 @@
 #include <limits>
 
 #include "meshmosaic/core/random.h"
-#include "meshmosaic/model/config.h"
+#include "meshmosaic/arch/config.h"
 #include "meshmosaic/tokenizer/tokenizer.h"
 
 namespace mm {

@@ -7,7 +7,7 @@
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/model/model.h"
-#include "meshmosaic/model/model_weights.h"
+#include "meshmosaic/arch/tensors.h"
 #include "meshmosaic/weights/weights.h"
 
 namespace mm {

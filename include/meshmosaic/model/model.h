@@ -13,8 +13,8 @@
 #include <vector>
 
 #include "meshmosaic/core/status.h"
-#include "meshmosaic/model/config.h"
-#include "meshmosaic/model/model_weights.h"
+#include "meshmosaic/arch/config.h"
+#include "meshmosaic/arch/tensors.h"
 
 namespace mm {
 

@@ -21,8 +21,9 @@
 #include <string_view>
 #include <vector>
 
+#include "meshmosaic/arch/config.h"
+#include "meshmosaic/arch/tensors.h"
 #include "meshmosaic/core/status.h"
-#include "meshmosaic/model/config.h"
 #include "meshmosaic/kernels/dtype.h"
 
 namespace mm {

@@ -10,7 +10,8 @@
 #include <vector>
 
 #include "meshmosaic/core/status.h"
-#include "meshmosaic/model/config.h"
+#include "meshmosaic/arch/config.h"
+#include "meshmosaic/arch/tensors.h"
 #include "meshmosaic/kernels/dtype.h"
 
 namespace mm {
@@ -79,5 +80,9 @@ void random_tensor_values(const ModelConfig& config, const RandomInit& init, con
 // write_weights() with random_tensor_values().
 Status write_random_weights(const std::string& path, const ModelConfig& config, const RandomInit& init, DType dtype,
                             const std::string& provenance_json);
+
+// Every tensor of `config` (expected_tensors) with the values write_random_weights writes, in
+// memory (tests bind models from it).
+TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed, bool zero_extensions = false);
 
 }  // namespace mm

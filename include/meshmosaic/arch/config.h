@@ -1,5 +1,6 @@
 // The architecture of a model, as the .mmw header describes it. Weights, State and the engine
-// all read this one struct; src/model/config.cpp holds the presets, validation and JSON mapping.
+// all read this one struct; src/arch/config.cpp holds the presets, validation and JSON mapping,
+// arch/tensors.h the tensors an architecture has.
 #pragma once
 
 #include <cstdint>
@@ -122,44 +123,5 @@ std::string config_to_json_text(const ModelConfig& config, int indent = 2);
 // unknown keys are ignored; the optional "extensions" keys default to off.
 Result<ModelConfig> config_from_json(const nlohmann::json& in);
 Result<ModelConfig> config_from_json_text(std::string_view text);
-
-// ---- tensor naming ---------------------------------------------------------------------------
-
-// What a tensor is for; the random initialiser and the `info` table use it.
-enum class TensorRole {
-  embedding,           // (vocab, C) token embedding
-  linear,              // (out, in) Linear weight whose output feeds further computation
-  residual_out,        // (out, in) Linear weight whose output is added to a residual stream
-  lm_head,             // (vocab, C)
-  bias,                // Linear bias
-  norm_weight,         // RMSNorm / LayerNorm scale
-  norm_bias,           // LayerNorm shift
-  latent_query,        // (n_latents + 1, width) learned encoder queries
-  gru_weight,          // GRU weight_ih / weight_hh, rows in gate order r, z, n
-  gru_bias,            // GRU bias_ih / bias_hh
-  extension_out,       // (C, in) output projection of a MeshMosaic extension (zero in training)
-  extension_out_bias,  // (C) its bias
-};
-const char* tensor_role_name(TensorRole role);
-
-struct TensorSpec {
-  std::string name;
-  std::vector<int64_t> shape;  // outer to inner (PyTorch order); Linear weights (out, in)
-  TensorRole role = TensorRole::linear;
-  int64_t numel() const;
-};
-
-// Name prefix of hourglass level `level` (0 = outermost): "transformer.h", then
-// "transformer.h.hourglass", "transformer.h.hourglass.hourglass", ...
-std::string hourglass_prefix(int level);
-// Prefix of one decoder block, e.g. "transformer.h.hourglass.post_layer.2".
-std::string decoder_block_prefix(int level, bool post, int index);
-// "conditioner.point_encoder.model.shape_model.encoder"
-extern const char* const kEncoderPrefix;
-
-// Every tensor a model with this (valid) config has, in file order: DeepMesh's used tensors
-// (key names as in its checkpoint), then the extension tensors whose flags are on.
-std::vector<TensorSpec> expected_tensors(const ModelConfig& config);
-int64_t parameter_count(const ModelConfig& config);
 
 }  // namespace mm

@@ -1,20 +1,57 @@
-// Read-only views of every tensor the engine runs, bound by name from a TensorSource (the .mmw
-// mapping, or an in-memory map in tests). Nothing is copied: the views point into the source,
-// which must outlive them. Matrices keep the dtype they are stored in (kernels::Matrix); vectors
-// (norms, biases) are f32. Layouts are those of weights-format/SPEC.md §6 (the q/k/v projections
-// are stored as q | k | v blocks, each head-major).
+// The tensors of an architecture, written once: one table (visit_tensors) gives every tensor's
+// name, shape and role in file order and the view the engine keeps it in; expected_tensors (what
+// a .mmw file must hold), parameter_count and bind_weights all read it.
+//
+// The views are read-only and bound by name from a TensorSource (the .mmw mapping, or an
+// in-memory map in tests). Nothing is copied: they point into the source, which must outlive
+// them. Matrices keep the dtype they are stored in (kernels::Matrix); vectors (norms, biases)
+// are f32. Layouts are those of weights-format/SPEC.md §6 (the q/k/v projections are stored as
+// q | k | v blocks, each head-major).
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/kernels/kernels.h"
-#include "meshmosaic/model/config.h"
+#include "meshmosaic/arch/config.h"
 
 namespace mm {
+
+// What a tensor is for; the random initialiser and the `info` table use it.
+enum class TensorRole {
+  embedding,           // (vocab, C) token embedding
+  linear,              // (out, in) Linear weight whose output feeds further computation
+  residual_out,        // (out, in) Linear weight whose output is added to a residual stream
+  lm_head,             // (vocab, C)
+  bias,                // Linear bias
+  norm_weight,         // RMSNorm / LayerNorm scale
+  norm_bias,           // LayerNorm shift
+  latent_query,        // (n_latents + 1, width) learned encoder queries
+  gru_weight,          // GRU weight_ih / weight_hh, rows in gate order r, z, n
+  gru_bias,            // GRU bias_ih / bias_hh
+  extension_out,       // (C, in) output projection of a MeshMosaic extension (zero in training)
+  extension_out_bias,  // (C) its bias
+};
+const char* tensor_role_name(TensorRole role);
+
+struct TensorSpec {
+  std::string name;
+  std::vector<int64_t> shape;  // outer to inner (PyTorch order); Linear weights (out, in)
+  TensorRole role = TensorRole::linear;
+  int64_t numel() const;
+};
+
+// Name prefix of hourglass level `level` (0 = outermost): "transformer.h", then
+// "transformer.h.hourglass", "transformer.h.hourglass.hourglass", ...
+std::string hourglass_prefix(int level);
+// Prefix of one decoder block, e.g. "transformer.h.hourglass.post_layer.2".
+std::string decoder_block_prefix(int level, bool post, int index);
+// "conditioner.point_encoder.model.shape_model.encoder"
+extern const char* const kEncoderPrefix;
 
 // Where named tensors come from.
 class TensorSource {
@@ -45,10 +82,6 @@ class TensorMap : public TensorSource {
  private:
   Result<const float*> find(const std::string& name, const std::vector<int64_t>& shape) const;
 };
-
-// Every tensor of `config` (expected_tensors) with the same deterministic random values
-// `meshmosaic-weights random --seed [--zero-extensions]` writes (random_tensor_values).
-TensorMap random_tensor_map(const ModelConfig& config, uint64_t seed, bool zero_extensions = false);
 
 struct BlockWeights {
   const float* norm_1 = nullptr;      // (C)
@@ -144,6 +177,21 @@ struct ModelWeights {
   EncoderWeights encoder;
   ExtensionWeights extensions;
 };
+
+// Where the engine keeps one tensor: a matrix (2-D) or a vector (1-D) of a ModelWeights.
+struct TensorSlot {
+  kernels::Matrix* matrix = nullptr;
+  const float** vector = nullptr;
+};
+
+// The table: calls `visit` for every tensor a model with this (valid) config has, in file order
+// (DeepMesh's used tensors, key names as in its checkpoint, then the extension tensors whose
+// flags are on), with its slot in `weights` (whose level and block lists it sizes first).
+void visit_tensors(const ModelConfig& config, ModelWeights& weights,
+                   const std::function<void(const TensorSpec&, TensorSlot)>& visit);
+
+std::vector<TensorSpec> expected_tensors(const ModelConfig& config);
+int64_t parameter_count(const ModelConfig& config);
 
 // Binds every tensor of `config`. Errors name the tensor: missing, wrong shape, a vector not in
 // f32, or a source holding tensors the config does not use (its config does not match its tensors).

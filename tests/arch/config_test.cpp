@@ -9,7 +9,8 @@
 #include <sstream>
 #include <string>
 
-#include "meshmosaic/model/config.h"
+#include "meshmosaic/arch/config.h"
+#include "meshmosaic/arch/tensors.h"
 
 namespace mm {
 namespace {

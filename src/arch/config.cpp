@@ -1,5 +1,5 @@
-// Presets, validation, JSON mapping and the tensor list of a ModelConfig.
-#include "meshmosaic/model/config.h"
+// Presets, validation and JSON mapping of a ModelConfig.
+#include "meshmosaic/arch/config.h"
 
 #include <cmath>
 #include <cstdio>
@@ -141,88 +141,7 @@ class Reader {
   std::string path_;
 };
 
-// ---- tensor list ---------------------------------------------------------------------------
-
-void add(std::vector<TensorSpec>& out, std::string name, std::vector<int64_t> shape, TensorRole role) {
-  out.push_back(TensorSpec{std::move(name), std::move(shape), role});
-}
-
-void add_decoder_block(std::vector<TensorSpec>& out, const ModelConfig& c, const std::string& p) {
-  const int64_t C = c.decoder.n_embd;
-  const int64_t I = c.decoder.intermediate_size;
-  add(out, p + ".norm_1.weight", {C}, TensorRole::norm_weight);
-  add(out, p + ".attn.attn.weight", {3 * C, C}, TensorRole::linear);  // rows: q | k | v blocks
-  add(out, p + ".attn.proj.weight", {C, C}, TensorRole::residual_out);
-  add(out, p + ".norm_2.weight", {C}, TensorRole::norm_weight);
-  add(out, p + ".mlp.swiglu.w1.weight", {I, C}, TensorRole::linear);        // gate (SiLU)
-  add(out, p + ".mlp.swiglu.w2.weight", {I, C}, TensorRole::linear);        // multiplied with SiLU(w1 x)
-  add(out, p + ".mlp.swiglu.w3.weight", {C, I}, TensorRole::residual_out);  // down projection
-  add(out, p + ".cross_attn.q_proj.weight", {C, C}, TensorRole::linear);
-  add(out, p + ".cross_attn.kv_proj.weight", {2 * C, C}, TensorRole::linear);  // rows: k | v blocks
-  add(out, p + ".cross_attn.out_proj.weight", {C, C}, TensorRole::residual_out);
-  add(out, p + ".norm_cross.weight", {C}, TensorRole::norm_weight);
-}
-
-void add_level(std::vector<TensorSpec>& out, const ModelConfig& c, int level) {
-  const HourglassLevel& lv = c.decoder.levels[static_cast<size_t>(level)];
-  const std::string hp = hourglass_prefix(level);
-  for (int i = 0; i < lv.n_pre; ++i) add_decoder_block(out, c, decoder_block_prefix(level, false, i));
-  if (level + 1 < c.n_levels()) {
-    const int64_t C = c.decoder.n_embd;
-    const int64_t K = lv.shorten;
-    add(out, hp + ".downsample.proj.weight", {C, K * C}, TensorRole::linear);
-    add(out, hp + ".downsample.proj.bias", {C}, TensorRole::bias);
-    add(out, hp + ".upsample.proj.weight", {K * C, C}, TensorRole::residual_out);
-    add(out, hp + ".upsample.proj.bias", {K * C}, TensorRole::bias);
-    add_level(out, c, level + 1);
-    for (int i = 0; i < lv.n_post; ++i) add_decoder_block(out, c, decoder_block_prefix(level, true, i));
-  }
-}
-
-void add_layer_norm(std::vector<TensorSpec>& out, const std::string& p, int64_t w) {
-  add(out, p + ".weight", {w}, TensorRole::norm_weight);
-  add(out, p + ".bias", {w}, TensorRole::norm_bias);
-}
-
-void add_encoder_mlp(std::vector<TensorSpec>& out, const std::string& p, int64_t w, int64_t hidden) {
-  add(out, p + ".mlp.c_fc.weight", {hidden, w}, TensorRole::linear);
-  add(out, p + ".mlp.c_fc.bias", {hidden}, TensorRole::bias);
-  add(out, p + ".mlp.c_proj.weight", {w, hidden}, TensorRole::residual_out);
-  add(out, p + ".mlp.c_proj.bias", {w}, TensorRole::bias);
-}
-
-void add_encoder(std::vector<TensorSpec>& out, const ModelConfig& c) {
-  const EncoderConfig& e = c.encoder;
-  const int64_t W = e.width;
-  const int64_t hidden = static_cast<int64_t>(e.mlp_ratio) * W;
-  const std::string p = kEncoderPrefix;
-  add(out, p + ".query", {e.n_latents + 1, W}, TensorRole::latent_query);
-  add(out, p + ".input_proj.weight", {W, e.input_features()}, TensorRole::linear);
-  add(out, p + ".input_proj.bias", {W}, TensorRole::bias);
-  const std::string x = p + ".cross_attn";
-  add(out, x + ".attn.c_q.weight", {W, W}, TensorRole::linear);
-  add(out, x + ".attn.c_kv.weight", {2 * W, W}, TensorRole::linear);  // rows: k | v blocks (re-laid)
-  add(out, x + ".attn.c_proj.weight", {W, W}, TensorRole::residual_out);
-  add(out, x + ".attn.c_proj.bias", {W}, TensorRole::bias);
-  add_layer_norm(out, x + ".ln_1", W);
-  add_layer_norm(out, x + ".ln_2", W);
-  add_encoder_mlp(out, x, W, hidden);
-  add_layer_norm(out, x + ".ln_3", W);
-  for (int i = 0; i < e.n_layers; ++i) {
-    const std::string b = p + ".self_attn.resblocks." + std::to_string(i);
-    add(out, b + ".attn.c_qkv.weight", {3 * W, W}, TensorRole::linear);  // rows: q | k | v blocks (re-laid)
-    add(out, b + ".attn.c_proj.weight", {W, W}, TensorRole::residual_out);
-    add(out, b + ".attn.c_proj.bias", {W}, TensorRole::bias);
-    add_layer_norm(out, b + ".ln_1", W);
-    add_encoder_mlp(out, b, W, hidden);
-    add_layer_norm(out, b + ".ln_2", W);
-  }
-  add_layer_norm(out, p + ".ln_post", W);
-}
-
 }  // namespace
-
-const char* const kEncoderPrefix = "conditioner.point_encoder.model.shape_model.encoder";
 
 int ModelConfig::n_blocks() const {
   int n = 0;
@@ -537,84 +456,6 @@ Result<ModelConfig> config_from_json_text(std::string_view text) {
   json j = json::parse(text.begin(), text.end(), nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded()) return model_error("config: invalid JSON");
   return config_from_json(j);
-}
-
-// ---- tensors ---------------------------------------------------------------------------------
-
-const char* tensor_role_name(TensorRole role) {
-  switch (role) {
-    case TensorRole::embedding: return "embedding";
-    case TensorRole::linear: return "linear";
-    case TensorRole::residual_out: return "residual_out";
-    case TensorRole::lm_head: return "lm_head";
-    case TensorRole::bias: return "bias";
-    case TensorRole::norm_weight: return "norm_weight";
-    case TensorRole::norm_bias: return "norm_bias";
-    case TensorRole::latent_query: return "latent_query";
-    case TensorRole::gru_weight: return "gru_weight";
-    case TensorRole::gru_bias: return "gru_bias";
-    case TensorRole::extension_out: return "extension_out";
-    case TensorRole::extension_out_bias: return "extension_out_bias";
-  }
-  return "unknown";
-}
-
-int64_t TensorSpec::numel() const {
-  int64_t n = 1;
-  for (int64_t d : shape) n *= d;
-  return n;
-}
-
-std::string hourglass_prefix(int level) {
-  std::string p = "transformer.h";
-  for (int l = 0; l < level; ++l) p += ".hourglass";
-  return p;
-}
-
-std::string decoder_block_prefix(int level, bool post, int index) {
-  return hourglass_prefix(level) + (post ? ".post_layer." : ".pre_layer.") + std::to_string(index);
-}
-
-std::vector<TensorSpec> expected_tensors(const ModelConfig& c) {
-  std::vector<TensorSpec> out;
-  const int64_t C = c.decoder.n_embd;
-  const int64_t V = c.decoder.vocab_size;
-  add(out, "lm_head.weight", {V, C}, TensorRole::lm_head);
-  add(out, "transformer.wte.weight", {V, C}, TensorRole::embedding);
-  if (!c.decoder.levels.empty()) add_level(out, c, 0);
-  add(out, "transformer.ln_f.weight", {C}, TensorRole::norm_weight);
-  add_encoder(out, c);
-  const int64_t W = c.encoder.width;
-  const int64_t D = c.encoder.cond_dim;
-  add(out, "conditioner.cond_head_proj.weight", {D, W}, TensorRole::linear);
-  add(out, "conditioner.cond_head_proj.bias", {D}, TensorRole::bias);
-  add(out, "conditioner.cond_proj.weight", {D, W}, TensorRole::linear);
-  add(out, "conditioner.cond_proj.bias", {D}, TensorRole::bias);
-  add(out, "norm.weight", {C}, TensorRole::norm_weight);
-  add(out, "norm.bias", {C}, TensorRole::norm_bias);
-  add(out, "linear.weight", {C, D}, TensorRole::linear);
-  add(out, "linear.bias", {C}, TensorRole::bias);
-  const ExtensionsConfig& x = c.extensions;
-  if (x.global_condition) {
-    add(out, "global_condition.proj.weight", {C, C}, TensorRole::extension_out);
-    add(out, "global_condition.proj.bias", {C}, TensorRole::extension_out_bias);
-  }
-  if (x.boundary_gru) {
-    const int64_t H = x.gru_hidden;
-    add(out, "boundary_gru.gru.weight_ih_l0", {3 * H, C}, TensorRole::gru_weight);
-    add(out, "boundary_gru.gru.weight_hh_l0", {3 * H, H}, TensorRole::gru_weight);
-    add(out, "boundary_gru.gru.bias_ih_l0", {3 * H}, TensorRole::gru_bias);
-    add(out, "boundary_gru.gru.bias_hh_l0", {3 * H}, TensorRole::gru_bias);
-    add(out, "boundary_gru.proj.weight", {C, H}, TensorRole::extension_out);
-    add(out, "boundary_gru.proj.bias", {C}, TensorRole::extension_out_bias);
-  }
-  return out;
-}
-
-int64_t parameter_count(const ModelConfig& config) {
-  int64_t n = 0;
-  for (const TensorSpec& t : expected_tensors(config)) n += t.numel();
-  return n;
 }
 
 }  // namespace mm
