@@ -278,7 +278,7 @@ void gemm_serial(BLayout layout, const float* a, int64_t lda, const Matrix& b, c
 
 // R dot products w(r, :) · x. Per row: two accumulators over 32-wide steps, then a 16-wide step,
 // then a masked tail; the order is the same for every R (so results do not depend on R).
-// With PF, `ahead` (the same rows some way further down) is prefetched as w is read.
+// With PF, `ahead` (the same rows some way further down, or further along) is prefetched as w is read.
 template <class E, int R, bool PF>
 MM_TARGET_AVX512 inline void dot_rows_avx512(const typename E::T* w, int64_t ldw, const typename E::T* ahead,
                                              const float* x, int k, float* out) {
