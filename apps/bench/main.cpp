@@ -1,32 +1,50 @@
-// meshmosaic-bench: engine throughput on a model file. Argument parsing only; the work is
-// run_bench (src/model/bench.cpp).
+// meshmosaic-bench: engine throughput on a model file, or (--replay MESH) the time per mesh of a
+// whole pipeline run. Argument parsing only; the work is run_bench (src/model/bench.cpp) and
+// run_replay (src/pipeline/replay.cpp).
 #include <CLI/CLI.hpp>
+#include <unistd.h>
+
 #include <cstdio>
 
 #include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/bench.h"
+#include "meshmosaic/pipeline/replay.h"
 
 namespace {
 constexpr const char* kTool = "meshmosaic-bench";
 }
 
 int main(int argc, char** argv) {
-  CLI::App app{"meshmosaic-bench: encoder time, prefill and decoding throughput, roofline fraction, memory"};
+  CLI::App app{"meshmosaic-bench: encoder time, prefill and decoding throughput, roofline fraction, memory; "
+               "with --replay MESH, the time per mesh of a whole run, stage by stage"};
   app.set_version_flag("--version", std::string(kTool) + " " + mm::version_string());
   mm::BenchOptions o;
+  mm::ReplayOptions replay;
   bool json = false, no_full = false;
+  int threads = 0;
   std::string isa;
   app.add_option("--model", o.model_path, ".mmw model file")->required();
-  app.add_option("--threads", o.n_threads, "threads (default 1)")->check(CLI::Range(1, 1024));
-  app.add_option("--steps", o.decode_steps, "decoding steps timed per context (default 90)")->check(CLI::Range(1, 100000));
-  app.add_option("--prefill-tokens", o.prefill_tokens, "prompt length of the prefill (default window - slide + 1)")
-      ->check(CLI::Range(1, 1 << 24));
-  app.add_option("--points", o.n_points, "points of the encoder input (default: the config's)")->check(CLI::Range(1, 1 << 24));
-  app.add_flag("--no-full-window", no_full, "skip the full-window decoding figure (it needs a window-long prefill)");
+  CLI::Option* replay_option =
+      app.add_option("--replay", replay.input_path,
+                     "run the whole pipeline on this mesh (meshmosaic's defaults), the model doing all of its work on "
+                     "the oracle's tokens; prints the time of every stage");
+  app.add_option("--threads", threads, "threads (default 1; with --replay all cores, as meshmosaic)")
+      ->check(CLI::Range(1, 1024));
+  CLI::Option* steps = app.add_option("--steps", o.decode_steps, "decoding steps timed per context (default 90)")
+                           ->check(CLI::Range(1, 100000));
+  CLI::Option* prefill =
+      app.add_option("--prefill-tokens", o.prefill_tokens, "prompt length of the prefill (default window - slide + 1)")
+          ->check(CLI::Range(1, 1 << 24));
+  CLI::Option* points = app.add_option("--points", o.n_points, "points of the encoder input (default: the config's)")
+                            ->check(CLI::Range(1, 1 << 24));
+  CLI::Option* full = app.add_flag("--no-full-window", no_full, "skip the full-window decoding figure (it needs a window-long prefill)");
   app.add_option("--isa", isa, "force the kernels' instruction set: avx512 | avx2 | portable");
   app.add_flag("--json", json, "print one JSON object instead of the table");
+  app.add_option("--json-out", replay.json_path, "with --replay: also write the JSON object to this file")
+      ->needs(replay_option);
+  for (CLI::Option* engine_only : {steps, prefill, points, full}) replay_option->excludes(engine_only);
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   if (!isa.empty()) {
     if (isa == "avx512") {
@@ -39,10 +57,21 @@ int main(int argc, char** argv) {
       return mm::report_error(kTool, mm::usage_error("--isa: unknown instruction set '" + isa + "'"));
     }
   }
-  o.full_window = !no_full;
-  auto r = mm::run_bench(o);
-  if (!r.ok()) return mm::report_error(kTool, r.status());
-  const std::string out = json ? r->to_json() + "\n" : r->to_table();
+  std::string out;
+  if (replay_option->count() > 0) {
+    replay.model_path = o.model_path;
+    replay.threads = threads;
+    replay.progress = ::isatty(STDERR_FILENO);
+    auto r = mm::run_replay(replay);
+    if (!r.ok()) return mm::report_error(kTool, r.status());
+    out = json ? r->to_json() + "\n" : r->to_table();
+  } else {
+    if (threads > 0) o.n_threads = threads;
+    o.full_window = !no_full;
+    auto r = mm::run_bench(o);
+    if (!r.ok()) return mm::report_error(kTool, r.status());
+    out = json ? r->to_json() + "\n" : r->to_table();
+  }
   std::fwrite(out.data(), 1, out.size(), stdout);
   return 0;
 }

@@ -27,14 +27,7 @@ class ModelGenerator final : public PatchGenerator {
       : path_(std::move(path)), loaded_(std::move(loaded)), threads_(threads) {}
 
   Result<PatchResult> generate(const PatchRequest& request) override {
-    PatchInputs inputs;
-    inputs.local_points = request.local_points.data();
-    inputs.n_local = static_cast<int64_t>(request.local_points.size() / kPointColumns);
-    if (wants_global_points()) {
-      inputs.global_points = request.global_points.data();
-      inputs.n_global = static_cast<int64_t>(request.global_points.size() / kPointColumns);
-    }
-    inputs.boundary_tokens = request.boundary_tokens;
+    const PatchInputs inputs = model_patch_inputs(model_config(), request);
     PatchSampling sampling;
     sampling.sampler.temperature = request.temperature;
     sampling.sampler.seed = request.seed;
@@ -60,15 +53,7 @@ class ModelGenerator final : public PatchGenerator {
   int max_boundary_faces() const override { return model_config().extensions.max_boundary_faces; }
   int patch_faces() const override { return patch_faces_for_window(model_config().decoder.window); }
 
-  std::string description() const override {
-    const ExtensionsConfig& x = model_config().extensions;
-    std::string extensions;
-    if (x.global_condition) extensions += " global";
-    if (x.boundary_gru) extensions += " gru";
-    if (x.boundary_prefix) extensions += " prefix";
-    return "model " + path_ + " (" + std::to_string(parameter_count(model_config())) + " parameters, extensions:" +
-           (extensions.empty() ? std::string(" none") : extensions) + ")";
-  }
+  std::string description() const override { return model_description(path_, model_config()); }
 
  private:
   const ModelConfig& model_config() const { return loaded_.model.config(); }
@@ -80,14 +65,41 @@ class ModelGenerator final : public PatchGenerator {
 
 }  // namespace
 
+PatchInputs model_patch_inputs(const ModelConfig& config, const PatchRequest& request) {
+  PatchInputs inputs;
+  inputs.local_points = request.local_points.data();
+  inputs.n_local = static_cast<int64_t>(request.local_points.size() / kPointColumns);
+  if (config.extensions.global_condition) {
+    inputs.global_points = request.global_points.data();
+    inputs.n_global = static_cast<int64_t>(request.global_points.size() / kPointColumns);
+  }
+  inputs.boundary_tokens = request.boundary_tokens;
+  return inputs;
+}
+
+Result<LoadedModel> load_pipeline_model(const std::string& model_path) {
+  MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(model_path));
+  const EncoderConfig& encoder = loaded.model.config().encoder;
+  if (3 + encoder.point_feats != kPointColumns) {
+    return model_error(model_path + ": encoder.point_feats is " + std::to_string(encoder.point_feats) +
+                       "; the pipeline provides 3 (normals)");
+  }
+  return loaded;
+}
+
+std::string model_description(const std::string& model_path, const ModelConfig& config) {
+  const ExtensionsConfig& x = config.extensions;
+  std::string extensions;
+  if (x.global_condition) extensions += " global";
+  if (x.boundary_gru) extensions += " gru";
+  if (x.boundary_prefix) extensions += " prefix";
+  return "model " + model_path + " (" + std::to_string(parameter_count(config)) + " parameters, extensions:" +
+         (extensions.empty() ? std::string(" none") : extensions) + ")";
+}
+
 GeneratorFactory model_generator_factory() {
   return [](const std::string& model_path, int threads) -> Result<std::unique_ptr<PatchGenerator>> {
-    MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(model_path));
-    const EncoderConfig& encoder = loaded.model.config().encoder;
-    if (3 + encoder.point_feats != kPointColumns) {
-      return model_error(model_path + ": encoder.point_feats is " + std::to_string(encoder.point_feats) +
-                         "; the pipeline provides 3 (normals)");
-    }
+    MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_pipeline_model(model_path));
     const int n_threads = threads > 0 ? threads : omp_get_max_threads();
     return std::unique_ptr<PatchGenerator>(new ModelGenerator(model_path, std::move(loaded), n_threads));
   };

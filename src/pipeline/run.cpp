@@ -20,6 +20,7 @@
 #include "meshmosaic/tokenizer/quantize.h"
 #include "meshmosaic/tokenizer/serializer.h"
 #include "patch_frame.h"
+#include "text_file.h"
 
 namespace mm {
 
@@ -38,7 +39,8 @@ double seconds_since(Clock::time_point start) {
 }
 
 Status validate(const RunOptions& o) {
-  if (o.input_path.empty() || o.output_path.empty()) return usage_error("an input and an output path are required");
+  if (o.input_path.empty() || (o.write_output && o.output_path.empty()))
+    return usage_error("an input and an output path are required");
   if (o.patch_faces < 0) return usage_error("--patch-faces must be at least 1 (or 0: the model's)");
   if (o.up_axis < 0 || o.up_axis > 2) return usage_error("--up must be x, y or z");
   if (!(o.boundary_margin >= 0) || !std::isfinite(o.boundary_margin))
@@ -55,7 +57,7 @@ Status validate(const RunOptions& o) {
         "make a random test model with `meshmosaic-weights random --preset tiny tiny.mmw`), or --oracle for the "
         "self-test");
   }
-  MM_RETURN_IF_ERROR(check_output_path(o.output_path));
+  if (o.write_output) MM_RETURN_IF_ERROR(check_output_path(o.output_path));
   if (!o.report_path.empty()) {
     std::error_code ec;
     std::filesystem::path dir = std::filesystem::path(o.report_path).parent_path();
@@ -117,23 +119,6 @@ void print_progress(const RunOptions& o, size_t done, size_t total, const PatchR
                  done, total, p.id, p.input_faces, p.boundary_faces, p.generated_tokens, p.output_faces,
                  p.stop_reason.c_str(), p.seconds);
   }
-}
-
-Status write_text_atomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    if (!out) {
-      std::remove(tmp.c_str());
-      return internal_error(path + ": write failed");
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return internal_error(path + ": cannot rename temporary file");
-  }
-  return {};
 }
 
 }  // namespace
@@ -362,9 +347,11 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   report.assemble_seconds += seconds_since(stage);
   if (o.interrupt && o.interrupt->load()) return Status(ErrorCode::interrupted, "interrupted");
 
-  stage = Clock::now();
-  MM_RETURN_IF_ERROR(write_mesh(o.output_path, out));
-  report.write_seconds = seconds_since(stage);
+  if (o.write_output) {
+    stage = Clock::now();
+    MM_RETURN_IF_ERROR(write_mesh(o.output_path, out));
+    report.write_seconds = seconds_since(stage);
+  }
   report.total_seconds = seconds_since(start);
   if (!o.report_path.empty()) MM_RETURN_IF_ERROR(write_text_atomically(o.report_path, report.to_json().dump(2) + "\n"));
   return report;

@@ -260,5 +260,74 @@ TEST(MeshmosaicCli, BadInputAndUsageGetOneLineErrorsAndNoOutput) {
   }
 }
 
+// meshmosaic-bench --replay: the whole pipeline on the oracle's tokens, one JSON object or a table.
+TEST(BenchCli, ReplayJsonTableAndFile) {
+  TempDir dir;
+  const std::string model = make_tiny_model(dir);
+  ASSERT_FALSE(model.empty());
+  const std::string common = "meshmosaic-bench --replay " + testing_util::data_path("boat.obj") + " --model " + model +
+                             " --threads 1";
+  const RunResult r = run(common + " --json --json-out " + dir.file("r.json"), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  EXPECT_EQ(count_lines(r.out), 1u);
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(testing_util::read_bytes(dir.file("r.json")), r.out);
+  EXPECT_EQ(j["output_faces"].get<int>(), 156);  // the oracle gives back the closed boat
+  EXPECT_EQ(j["threads"].get<int>(), 1);
+  EXPECT_GT(j["tokens"]["generated"].get<int64_t>(), 0);
+  EXPECT_EQ(j["tokens"]["decode_steps"], j["tokens"]["generated"]);  // every patch ends with EOS
+  EXPECT_EQ(j["tokens"]["prompt"].get<int64_t>(), j["patches"].get<int64_t>());  // [BOS] per patch
+  EXPECT_GT(j["dtypes"]["f32"]["tensors"].get<int>(), 0);
+  EXPECT_GT(j["peak_rss_bytes"].get<int64_t>(), 0);
+  double sum = 0;
+  for (const auto& [name, seconds] : j["seconds"].items()) {
+    EXPECT_GE(seconds.get<double>(), -1e-9) << name;
+    if (name != "total") sum += seconds.get<double>();
+  }
+  EXPECT_NEAR(sum, j["seconds"]["total"].get<double>(), 1e-6);
+
+  const RunResult table = run(common, dir);
+  ASSERT_EQ(table.exit_code, 0) << table.err;
+  for (const char* what : {"segmentation", "sampling", "encoder", "prefill", "decoding", "assembly", "total",
+                           "faces per minute", "tokens/s", "peak RSS", "f32"})
+    EXPECT_NE(table.out.find(what), std::string::npos) << what << "\n" << table.out;
+}
+
+TEST(BenchCli, ReplayErrorsAreOneLineWithTheirExitCode) {
+  TempDir dir;
+  const std::string model = make_tiny_model(dir);
+  ASSERT_FALSE(model.empty());
+  const std::string boat = testing_util::data_path("boat.obj");
+  testing_util::write_bytes(dir.file("empty.obj"), "");
+  testing_util::write_bytes(dir.file("points.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\n");
+  testing_util::write_bytes(dir.file("nan.obj"), "v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  testing_util::write_bytes(dir.file("junk.mmw"), std::string(1000, 'x'));
+  const std::string m = " --model " + model;
+  const std::vector<CliCase> cases = {
+      {"missing_mesh", "--replay " + dir.file("missing.obj") + m, 2, "missing.obj"},
+      {"empty_mesh", "--replay " + dir.file("empty.obj") + m, 2, "empty.obj"},
+      {"mesh_without_faces", "--replay " + dir.file("points.obj") + m, 2, "points.obj"},
+      {"nan_mesh", "--replay " + dir.file("nan.obj") + m, 2, "nan.obj"},
+      {"missing_model", "--replay " + boat + " --model " + dir.file("missing.mmw"), 3, "missing.mmw"},
+      {"junk_model", "--replay " + boat + " --model " + dir.file("junk.mmw"), 3, "junk.mmw"},
+      {"json_out_dir_missing", "--replay " + boat + m + " --json-out " + dir.file("no/r.json"), 2, "r.json"},
+      {"replay_and_steps", "--replay " + boat + m + " --steps 9", 1, "--steps"},
+      {"replay_and_points", "--replay " + boat + m + " --points 64", 1, "--points"},
+      {"replay_and_no_full_window", "--replay " + boat + m + " --no-full-window", 1, "--no-full-window"},
+      {"json_out_without_replay", m + " --json-out " + dir.file("r.json"), 1, "--replay"},
+      {"replay_without_model", "--replay " + boat, 1, "--model"},
+  };
+  for (const CliCase& c : cases) {
+    const RunResult r = run("meshmosaic-bench " + c.args, dir);
+    EXPECT_EQ(r.exit_code, c.exit_code) << c.name << ": " << r.err;
+    EXPECT_EQ(count_lines(r.err), 1u) << c.name << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("meshmosaic-bench: error: ", 0), 0u) << c.name << ": " << r.err;
+    EXPECT_NE(r.err.find(c.fragment), std::string::npos) << c.name << ": " << r.err;
+    EXPECT_EQ(r.out, "") << c.name;
+    EXPECT_FALSE(std::filesystem::exists(dir.file("r.json"))) << c.name;
+  }
+}
+
 }  // namespace
 }  // namespace mm

@@ -19,7 +19,8 @@ namespace mm {
 
 struct RunOptions {
   std::string input_path;
-  std::string output_path;
+  std::string output_path;        // may be empty when write_output is off
+  bool write_output = true;       // off: every stage but the write (benchmarks); nothing is written
   std::string model_path;         // .mmw; empty with oracle
   bool oracle = false;            // self-test: tokenizer tokens instead of the network
   std::string segment = "auto";   // auto | random | components | none | labels:FILE
