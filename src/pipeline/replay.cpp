@@ -26,6 +26,13 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
+// User + system CPU time of the whole process (all threads).
+double cpu_seconds() {
+  struct rusage ru {};
+  getrusage(RUSAGE_SELF, &ru);
+  return double(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) + 1e-6 * double(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+}
+
 double load_average() {
   std::ifstream in("/proc/loadavg");
   double v = -1.0;
@@ -183,6 +190,7 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   r.load_average_start = load_average();
   auto log = std::make_shared<ReplayLog>();
   const auto start = Clock::now();
+  const double cpu_start = cpu_seconds();
   auto ran = run_meshmosaic(run, replay_generator_factory(log));
   if (!ran.ok()) {
     // Errors of the per-patch work (the tokenizer's) name no file: they are about the input.
@@ -194,6 +202,7 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   }
   r.run = std::move(*ran);
   r.total_seconds = seconds_since(start);
+  const double cpu = cpu_seconds() - cpu_start;
   r.load_average_end = load_average();
 
   if (log->patches.size() != r.run.patches.size()) {
@@ -204,6 +213,7 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   for (size_t i = 0; i < r.patches.size(); ++i) r.patches[i].id = r.run.patches[i].id;
   r.isa = kernels::isa_name(kernels::active_isa());
   r.threads = log->threads;
+  r.cpu_share = r.total_seconds > 0 ? cpu / (r.total_seconds * r.threads) : 0.0;
   r.patch_faces = o.patch_faces > 0 ? o.patch_faces : log->patch_faces;
   r.parameters = log->parameters;
   r.model_file_bytes = log->model_file_bytes;
@@ -277,6 +287,7 @@ std::string ReplayReport::to_json() const {
       {"threads", threads},
       {"load_average_start", load_average_start},
       {"load_average_end", load_average_end},
+      {"cpu_share", cpu_share},
       {"parameters", parameters},
       {"model_file_bytes", model_file_bytes},
       {"dtypes", dtype_json},
@@ -325,8 +336,8 @@ std::string ReplayReport::to_table() const {
   line("replay of %s with %s\n", input_path.c_str(), model_path.c_str());
   line("model: %lld parameters, file %s; tensors: %s\n", static_cast<long long>(parameters),
        mib(double(model_file_bytes)).c_str(), dtype_text.c_str());
-  line("isa %s, threads %d; load average %.2f at start, %.2f at end\n", isa.c_str(), threads, load_average_start,
-       load_average_end);
+  line("isa %s, threads %d; load average %.2f at start, %.2f at end; CPU share %.2f\n", isa.c_str(), threads,
+       load_average_start, load_average_end, cpu_share);
   line("%zu input faces -> %zu patches (at most %d faces each) -> %zu output faces, %zu vertices, %zu boundary edges\n",
        run.input_faces, run.patches_total, patch_faces, run.output_faces, run.output_vertices, run.boundary_edges);
   line("tokens: prompt %lld (prefilled: boundary prefix if any + BOS), generated %lld, decoding steps %lld\n",

@@ -183,6 +183,7 @@ TEST(Replay, StagesPartitionTheWallTime) {
   EXPECT_LE(r->other_seconds, 0.05 * r->total_seconds + 0.05);
   EXPECT_GT(r->decode_seconds, 0.0);
   EXPECT_GT(r->faces_per_minute(), 0.0);
+  EXPECT_GT(r->cpu_share, 0.0);
 
   // The JSON file: the same figures.
   const nlohmann::json j = nlohmann::json::parse(testing_util::read_bytes(o.json_path));

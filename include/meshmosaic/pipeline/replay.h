@@ -86,6 +86,7 @@ struct ReplayReport {
   uint64_t model_file_bytes = 0;
   std::vector<DTypeCount> dtypes;
   double load_average_start = 0, load_average_end = 0;  // 1-minute load average (shared machines)
+  double cpu_share = 0;  // process CPU time / (wall time · threads) over the run
   int64_t peak_rss_bytes = 0;
 
   // The stages partition the wall time (total = the sum, `other_seconds` being what no stage
