@@ -338,7 +338,7 @@ std::string ReplayReport::to_table() const {
        mib(double(model_file_bytes)).c_str(), dtype_text.c_str());
   line("isa %s, threads %d; load average %.2f at start, %.2f at end; CPU share %.2f\n", isa.c_str(), threads,
        load_average_start, load_average_end, cpu_share);
-  line("%zu input faces -> %zu patches (at most %d faces each) -> %zu output faces, %zu vertices, %zu boundary edges\n",
+  line("%zu input faces -> %zu patches (patch faces %d) -> %zu output faces, %zu vertices, %zu boundary edges\n",
        run.input_faces, run.patches_total, patch_faces, run.output_faces, run.output_vertices, run.boundary_edges);
   line("tokens: prompt %lld (prefilled: boundary prefix if any + BOS), generated %lld, decoding steps %lld\n",
        static_cast<long long>(prompt_tokens), static_cast<long long>(generated_tokens),
