@@ -1,7 +1,10 @@
-// meshmosaic-bench: engine throughput on a model file, or (--quality REF) how far a model's
-// next-token distributions are from a reference's. Argument parsing only; the work is run_bench
-// (src/model/bench.cpp) and compare_models (src/model/quality.cpp).
+// meshmosaic-bench: engine throughput on a model file; with --replay MESH the time per mesh of a
+// whole pipeline run; with --quality REF how far a model's next-token distributions are from a
+// reference's. Argument parsing only; the work is run_bench (src/model/bench.cpp), run_replay
+// (src/pipeline/replay.cpp) and compare_models (src/model/quality.cpp).
 #include <CLI/CLI.hpp>
+#include <unistd.h>
+
 #include <cstdio>
 
 #include "../common/parse.h"
@@ -9,6 +12,8 @@
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/bench.h"
 #include "meshmosaic/model/quality.h"
+#include "meshmosaic/model/session.h"
+#include "meshmosaic/pipeline/replay.h"
 
 namespace {
 constexpr const char* kTool = "meshmosaic-bench";
@@ -16,30 +21,46 @@ constexpr const char* kTool = "meshmosaic-bench";
 
 int main(int argc, char** argv) {
   CLI::App app{"meshmosaic-bench: encoder time, prefill and decoding throughput, roofline fraction, memory; "
-               "with --quality REF: logit difference, KL and greedy agreement of --model against REF"};
+               "with --replay MESH, the time per mesh of a whole run, stage by stage; "
+               "with --quality REF, logit difference, KL and greedy agreement of --model against REF"};
   app.set_version_flag("--version", std::string(kTool) + " " + mm::version_string());
   mm::BenchOptions o;
-  bool json = false, no_full = false;
-  std::string isa;
+  mm::ReplayOptions replay;
   mm::QualityOptions q;
+  bool json = false, no_full = false;
+  int threads = 0;
+  std::string isa;
   app.add_option("--model", o.model_path, ".mmw model file (with --quality: the model under test)")->required();
-  app.add_option("--threads", o.n_threads, "threads (default 1)")->check(CLI::Range(1, 1024));
+  CLI::Option* replay_option =
+      app.add_option("--replay", replay.input_path,
+                     "run the whole pipeline on this mesh (meshmosaic's defaults), the model doing all of its work on "
+                     "the oracle's tokens; prints the time of every stage");
+  CLI::Option* quality = app.add_option("--quality", q.reference_path,
+                                        "compare --model against this reference model (same config, usually f32) "
+                                        "instead of timing it");
+  app.add_option("--threads", threads, "threads (default 1; with --replay all cores, as meshmosaic)")
+      ->check(CLI::Range(1, 1024));
   CLI::Option* steps = app.add_option("--steps", o.decode_steps,
                                       "decoding steps timed per context (default 90); with --quality: teacher-forced steps "
                                       "compared (default window + 100)")
                            ->check(CLI::Range(1, 100000));
-  CLI::Option* quality = app.add_option("--quality", q.reference_path,
-                                        "compare --model against this reference model (same config, usually f32) "
-                                        "instead of timing it");
-  CLI::Option* mesh = app.add_option("--mesh", q.mesh_path, "with --quality: tokens and points from this mesh (default random)");
-  CLI::Option* seed = app.add_option("--seed", q.seed, "with --quality: seed of the points and random tokens (default 0)");
-  CLI::Option* prefill = app.add_option("--prefill-tokens", o.prefill_tokens, "prompt length of the prefill (default window - slide + 1)")
-      ->check(CLI::Range(1, 1 << 24));
-  app.add_option("--points", o.n_points, "points of the encoder input (default: the config's)")->check(CLI::Range(1, 1 << 24));
-  CLI::Option* no_full_flag = app.add_flag("--no-full-window", no_full, "skip the full-window decoding figure (it needs a window-long prefill)");
+  CLI::Option* prefill =
+      app.add_option("--prefill-tokens", o.prefill_tokens, "prompt length of the prefill (default window - slide + 1)")
+          ->check(CLI::Range(1, 1 << 24));
+  CLI::Option* points = app.add_option("--points", o.n_points, "points of the encoder input (default: the config's)")
+                            ->check(CLI::Range(1, 1 << 24));
+  CLI::Option* full = app.add_flag("--no-full-window", no_full, "skip the full-window decoding figure (it needs a window-long prefill)");
+  CLI::Option* mesh = app.add_option("--mesh", q.mesh_path, "with --quality: tokens and points from this mesh (default random)")
+                          ->needs(quality);
+  app.add_option("--seed", q.seed, "with --quality: seed of the points and random tokens (default 0)")->needs(quality);
   app.add_option("--kv-type", o.kv_dtype, "KV cache dtype: f32 (default) | f16 (with --quality: of --model)");
   app.add_option("--isa", isa, "force the kernels' instruction set: avx512 | avx2 | portable");
   app.add_flag("--json", json, "print one JSON object instead of the table");
+  app.add_option("--json-out", replay.json_path, "with --replay: also write the JSON object to this file")
+      ->needs(replay_option);
+  for (CLI::Option* engine_only : {steps, prefill, points, full, quality}) replay_option->excludes(engine_only);
+  for (CLI::Option* timing_only : {prefill, full}) quality->excludes(timing_only);
+  (void)mesh;
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   if (!isa.empty()) {
     if (isa == "avx512") {
@@ -52,33 +73,33 @@ int main(int argc, char** argv) {
       return mm::report_error(kTool, mm::usage_error("--isa: unknown instruction set '" + isa + "'"));
     }
   }
-  if (quality->count() == 0) {
-    for (const CLI::Option* only : {mesh, seed}) {
-      if (only->count() > 0) return mm::report_error(kTool, mm::usage_error(only->get_name() + " needs --quality"));
-    }
-  } else {
-    for (const CLI::Option* timing : {prefill, no_full_flag}) {
-      if (timing->count() > 0) {
-        return mm::report_error(kTool, mm::usage_error(timing->get_name() + " does not apply to --quality"));
-      }
-    }
+  const mm::Result<mm::DType> kv = mm::parse_kv_dtype(o.kv_dtype, "--kv-type");
+  if (!kv.ok()) return mm::report_error(kTool, kv.status());
+  std::string out;
+  if (replay_option->count() > 0) {
+    replay.model_path = o.model_path;
+    replay.threads = threads;
+    replay.kv_dtype = *kv;
+    replay.progress = ::isatty(STDERR_FILENO);
+    auto r = mm::run_replay(replay);
+    if (!r.ok()) return mm::report_error(kTool, r.status());
+    out = json ? r->to_json() + "\n" : r->to_table();
+  } else if (quality->count() > 0) {
     q.test_path = o.model_path;
     q.steps = steps->count() > 0 ? o.decode_steps : 0;
     q.n_points = o.n_points;
-    q.n_threads = o.n_threads;
-    const auto kv = mm::parse_dtype(o.kv_dtype);
-    if (!kv) return mm::report_error(kTool, mm::usage_error("--kv-type: unknown dtype '" + o.kv_dtype + "' (f32, f16)"));
+    q.n_threads = threads > 0 ? threads : 1;
     q.test_kv_dtype = *kv;
     auto r = mm::compare_models(q);
     if (!r.ok()) return mm::report_error(kTool, r.status());
-    const std::string out = json ? r->to_json() + "\n" : r->to_table();
-    std::fwrite(out.data(), 1, out.size(), stdout);
-    return 0;
+    out = json ? r->to_json() + "\n" : r->to_table();
+  } else {
+    if (threads > 0) o.n_threads = threads;
+    o.full_window = !no_full;
+    auto r = mm::run_bench(o);
+    if (!r.ok()) return mm::report_error(kTool, r.status());
+    out = json ? r->to_json() + "\n" : r->to_table();
   }
-  o.full_window = !no_full;
-  auto r = mm::run_bench(o);
-  if (!r.ok()) return mm::report_error(kTool, r.status());
-  const std::string out = json ? r->to_json() + "\n" : r->to_table();
   std::fwrite(out.data(), 1, out.size(), stdout);
   return 0;
 }

@@ -8,6 +8,7 @@
 
 #include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
+#include "meshmosaic/model/session.h"
 #include "meshmosaic/pipeline/default_model.h"
 #include "meshmosaic/pipeline/model_generator.h"
 #include "meshmosaic/pipeline/run.h"
@@ -47,6 +48,8 @@ int main(int argc, char** argv) {
   app.add_option("--retries", o.retries, "resample a patch that decodes to no face this many times")
       ->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0 = all cores)")->capture_default_str();
+  std::string kv_type = "f32";
+  app.add_option("--kv-type", kv_type, "KV cache dtype: f32 | f16 (half the cache bytes read per token)")->capture_default_str();
   app.add_option("--report", o.report_path, "write a JSON report here");
   app.add_option("--dump-patches", o.dump_dir, "write each input and generated patch and the labels here");
   app.add_flag("--color-patches", o.color_patches, "colour faces by patch (PLY output)");
@@ -56,6 +59,9 @@ int main(int argc, char** argv) {
   const mm::Result<int> up_axis = mm::parse_up_axis(up);
   if (!up_axis.ok()) return mm::report_error(tool, up_axis.status());
   o.up_axis = *up_axis;
+  const mm::Result<mm::DType> kv = mm::parse_kv_dtype(kv_type, "--kv-type");
+  if (!kv.ok()) return mm::report_error(tool, kv.status());
+  o.kv_dtype = *kv;
   if (o.model_path.empty() && !o.oracle) {
     if (const auto found = mm::find_default_model()) {
       o.model_path = found->path;

@@ -110,14 +110,14 @@ std::vector<int32_t> build_patch_prompt(const ModelConfig& config, std::span<con
 }
 
 Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs, const PatchSampling& sampling,
-                                   int n_threads) {
+                                   int n_threads, DType kv_dtype) {
   const ModelConfig& config = model.config();
   PatchOutput out;
   // Fail on a bad boundary before any encoder work.
   MM_RETURN_IF_ERROR(check_boundary_tokens(config, inputs.boundary_tokens));
   auto start = std::chrono::steady_clock::now();
   MM_ASSIGN_OR_RETURN(const Condition condition, build_patch_condition(model, inputs, n_threads));
-  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, condition, n_threads));
+  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, condition, n_threads, kv_dtype));
   out.encode_seconds = seconds_since(start);
 
   start = std::chrono::steady_clock::now();

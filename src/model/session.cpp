@@ -24,6 +24,12 @@ namespace mm {
 
 namespace k = kernels;
 
+Result<DType> parse_kv_dtype(std::string_view name, std::string_view option) {
+  const std::optional<DType> d = parse_dtype(name);
+  if (d == DType::f32 || d == DType::f16) return *d;
+  return usage_error(std::string(option) + ": unknown KV cache dtype '" + std::string(name) + "' (f32, f16)");
+}
+
 int64_t window_start(const DecoderConfig& d, int64_t p) {
   if (p < d.window) return 0;
   return int64_t(d.slide) * ((p - d.window) / d.slide + 1);

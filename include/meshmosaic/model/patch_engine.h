@@ -67,7 +67,8 @@ Result<Condition> build_patch_condition(const Model& model, const PatchInputs& i
 // window − 1 tokens are kept. The GRU always reads the whole, uncut boundary.
 std::vector<int32_t> build_patch_prompt(const ModelConfig& config, std::span<const int32_t> boundary_tokens);
 
+// kv_dtype: of the session's KV caches (Session::create).
 Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs, const PatchSampling& sampling,
-                                   int n_threads);
+                                   int n_threads, DType kv_dtype = DType::f32);
 
 }  // namespace mm

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <string_view>
 #include <vector>
 
 #include "meshmosaic/core/status.h"
@@ -25,6 +26,10 @@ namespace mm {
 // W + k·S and then holds tokens [s, p], between W − S + 1 and W of them. For DeepMesh
 // (9000 / 4500) this is 4500 · (floor(p / 4500) − 1), deepmesh-model.md §5.4.
 int64_t window_start(const DecoderConfig& decoder, int64_t p);
+
+// "f32" or "f16", the KV cache dtypes a Session supports; anything else is a usage error that
+// names the option (e.g. "--kv-type").
+Result<DType> parse_kv_dtype(std::string_view name, std::string_view option);
 
 class Session {
  public:

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "meshmosaic/core/status.h"
+#include "meshmosaic/kernels/dtype.h"
 #include "meshmosaic/pipeline/generator.h"
 #include "meshmosaic/pipeline/segment.h"
 
@@ -19,7 +20,8 @@ namespace mm {
 
 struct RunOptions {
   std::string input_path;
-  std::string output_path;
+  std::string output_path;        // may be empty when write_output is off
+  bool write_output = true;       // off: every stage but the write (benchmarks); nothing is written
   std::string model_path;         // .mmw; empty with oracle
   bool oracle = false;            // self-test: tokenizer tokens instead of the network
   std::string segment = "auto";   // auto | random | components | none | labels:FILE
@@ -33,6 +35,7 @@ struct RunOptions {
   bool grammar = false;           // sampler grammar mask
   int retries = 2;
   int threads = 0;                // 0: OpenMP default (all cores)
+  DType kv_dtype = DType::f32;    // KV caches of the model: f32 | f16
   std::string report_path;        // JSON report, written atomically
   std::string dump_dir;           // per-patch meshes and the label file
   bool color_patches = false;     // PLY face colours per patch
@@ -70,7 +73,13 @@ struct RunReport {
 };
 
 // Builds the generator for a model file (set by the model module; empty until linked in).
-using GeneratorFactory = std::function<Result<std::unique_ptr<PatchGenerator>>(const std::string& model_path, int threads)>;
+// How a model generator runs the engine.
+struct EngineOptions {
+  int threads = 0;               // 0: OpenMP default (all cores)
+  DType kv_dtype = DType::f32;   // of the KV caches: f32 | f16
+};
+using GeneratorFactory =
+    std::function<Result<std::unique_ptr<PatchGenerator>>(const std::string& model_path, const EngineOptions& engine)>;
 
 // Checks every option and the output paths before any work, so a bad call fails fast and no
 // partial file is ever left behind.
