@@ -37,8 +37,10 @@ int64_t window_start(const DecoderConfig& d, int64_t p) {
 
 namespace {
 
-// Rows of the SwiGLU hidden activations computed at once during a prefill (bounds the scratch).
-constexpr int kMlpRows = 4608;
+// Level-0 rows of a prompt or window rebuild run at once (a multiple of the hourglass stride 9):
+// longer ones run in chunks, which bounds the scratch (a DeepMesh-sized chunk needs ~190 MB of
+// activations; a whole 9000-token window would need 0.75 GB) at no cost in GEMM efficiency.
+constexpr int64_t kChunkRows = 2304;
 // Sequences longer than this would lose exactness of float(position) in RoPE.
 constexpr int64_t kMaxSequence = int64_t(1) << 24;
 
@@ -132,9 +134,8 @@ struct Session::Impl {
     a.ensure(size_t(rows * C));
     qkv.ensure(size_t(rows * 3 * C));
     att.ensure(size_t(rows * C));
-    const int64_t mlp_rows = std::min<int64_t>(rows, kMlpRows);
-    g.ensure(size_t(mlp_rows * d.intermediate_size));
-    u.ensure(size_t(mlp_rows * d.intermediate_size));
+    g.ensure(size_t(rows * d.intermediate_size));
+    u.ensure(size_t(rows * d.intermediate_size));
     rows_max = rows;
   }
 
@@ -247,13 +248,10 @@ struct Session::Impl {
       k::matvec_swiglu(w.mlp_w1, w.mlp_w2, a, g.get(), nt);
       k::matvec(w.mlp_w3, g.get(), nullptr, x, nt, true);
     } else {
-      for (int r = 0; r < nq; r += kMlpRows) {
-        const int mr = std::min(kMlpRows, nq - r);
-        k::linear(a + int64_t(r) * C, C, w.mlp_w1, nullptr, g.get(), I, mr, nt);
-        k::linear(a + int64_t(r) * C, C, w.mlp_w2, nullptr, u.get(), I, mr, nt);
-        k::silu_mul(g.get(), u.get(), g.get(), int64_t(mr) * I);
-        k::linear(g.get(), I, w.mlp_w3, nullptr, x + int64_t(r) * C, C, mr, nt, true);
-      }
+      k::linear(a, C, w.mlp_w1, nullptr, g.get(), I, nq, nt);
+      k::linear(a, C, w.mlp_w2, nullptr, u.get(), I, nq, nt);
+      k::silu_mul(g.get(), u.get(), g.get(), int64_t(nq) * I);
+      k::linear(g.get(), I, w.mlp_w3, nullptr, x, C, nq, nt, true);
     }
     if (rows == 1) kv_bytes += double(t0 + 1) * 2 * C * kv_elem + double(n_ctx) * 2 * C * sizeof(float);
   }
@@ -319,15 +317,20 @@ struct Session::Impl {
     st.n += rows;
   }
 
-  // Runs tokens[first … first + rows) at level 0 and computes the logits of the last one.
+  // Runs tokens[first … first + rows) at level 0, in chunks of at most kChunkRows, and computes
+  // the logits of the last one.
   void forward(int64_t first, int64_t rows) {
     const DecoderConfig& d = dc();
     const int C = d.n_embd;
     kv_bytes = 0.0;
-    ensure_rows(rows);
-    embed(tokens.data() + first, rows);
-    run_level(0, rows);
-    const float* last = levels[0].x.get() + (rows - 1) * C;
+    int64_t chunk = 0;
+    for (int64_t done = 0; done < rows; done += chunk) {
+      chunk = std::min(kChunkRows, rows - done);
+      ensure_rows(chunk);
+      embed(tokens.data() + first + done, chunk);
+      run_level(0, chunk);
+    }
+    const float* last = levels[0].x.get() + (chunk - 1) * C;
     k::rmsnorm(last, model->weights().decoder.ln_f, a.get(), 1, C, d.norm_eps, 1);
     k::matvec(model->weights().decoder.lm_head, a.get(), nullptr, logits.data(), nt);
   }
@@ -410,7 +413,7 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
   }
   impl->carry_tmp.assign(size_t(max_shorten) * C, 0.0f);
   // A window rebuild re-runs window − slide + 1 tokens; reserve that (and a step) up front.
-  impl->ensure_rows(std::max<int64_t>(1, d.window - d.slide + 1));
+  impl->ensure_rows(std::clamp<int64_t>(d.window - d.slide + 1, 1, kChunkRows));
   return Session(std::move(impl));
 }
 

@@ -127,6 +127,31 @@ TEST(Session, PrefillThenStepsEqualsFullForward) {
   }
 }
 
+// A prompt longer than the engine's prefill chunk (2304 level-0 rows) runs in several batched
+// passes carrying the hourglass state between them: the same logits as feeding it token by token.
+TEST(Session, LongPromptRunsInChunks) {
+  ModelConfig cfg = tiny();
+  cfg.decoder.window = 4608;
+  cfg.decoder.slide = 2304;
+  const TestModel t = make_model(cfg, 19);
+  const Condition cond = random_condition(t.config, 9, 20);
+  const auto tokens = random_tokens(t.config, 5000, 21);  // chunks of 2304, 2304, 392
+  auto whole = Session::create(t.model, cond, 2);
+  auto stepped = Session::create(t.model, cond, 2);
+  ASSERT_TRUE(whole.ok() && stepped.ok());
+  const int prompt = 4600;
+  ASSERT_TRUE(whole->begin(std::span<const int32_t>(tokens.data(), prompt)).ok());
+  ASSERT_TRUE(stepped->begin(std::span<const int32_t>(tokens.data(), 1)).ok());
+  for (int p = 1; p < prompt; ++p) ASSERT_TRUE(stepped->step(tokens[p]).ok());
+  const int V = t.config.decoder.vocab_size;
+  EXPECT_LT(rel_error(whole->logits(), stepped->logits().data(), V), kTol);
+  // On across the slide at 4608 (a rebuild of 2305 rows: two chunks).
+  for (int p = prompt; p < 4700; ++p) {
+    ASSERT_TRUE(whole->step(tokens[p]).ok() && stepped->step(tokens[p]).ok());
+    ASSERT_LT(rel_error(whole->logits(), stepped->logits().data(), V), kTol) << "position " << p;
+  }
+}
+
 TEST(Session, OtherHourglassShapes) {
   // Two levels with shorten 2, and four levels with shorten 3 (stride 27), odd slides.
   ModelConfig a = tiny();

@@ -45,11 +45,12 @@ class Session {
   ~Session();
 
   // Starts the sequence: the prompt (1 ≤ length ≤ window, usually [BOS] or boundary tokens +
-  // BOS) in one batched pass. Returns the logits (vocab_size) for the token after the prompt.
+  // BOS) in batched passes (chunks of at most 2304 tokens). Returns the logits (vocab_size) for
+  // the token after the prompt.
   // May be called again to start over with the same condition.
   Result<std::span<const float>> begin(std::span<const int32_t> prompt);
   // Appends one token and returns the logits for the next one. When the new token's position
-  // reaches a slide point, the window is rebuilt from the stored tokens in one batched pass.
+  // reaches a slide point, the window is rebuilt from the stored tokens in batched passes.
   Result<std::span<const float>> step(int32_t token);
 
   // Tokens of the sequence so far (prompt included).
