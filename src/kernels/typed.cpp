@@ -78,32 +78,15 @@ float dot_q8_portable(const BlockQ8_0* w, const Q8Activation& x) {
 }  // namespace
 
 void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* out) {
-  const bool simd = active_isa() != Isa::portable;
-  switch (dtype) {
-    case DType::f32:
-      std::memcpy(out, static_cast<const float*>(row) + first, sizeof(float) * size_t(n));
-      return;
-    case DType::f16:
-      if (simd) {
-        f16_row_avx2(static_cast<const uint16_t*>(row) + first, n, out);
-      } else {
-        dtype_to_f32(dtype, static_cast<const uint16_t*>(row) + first, n, out);
-      }
-      return;
-    case DType::bf16:
-      if (simd) {
-        bf16_row_avx2(static_cast<const uint16_t*>(row) + first, n, out);
-      } else {
-        dtype_to_f32(dtype, static_cast<const uint16_t*>(row) + first, n, out);
-      }
-      return;
-    case DType::q8_0:
-      if (simd) {
-        q8_0_row_avx2(static_cast<const BlockQ8_0*>(row) + first / kQ8Block, n / kQ8Block, out);
-      } else {
-        dtype_to_f32(dtype, static_cast<const BlockQ8_0*>(row) + first / kQ8Block, n, out);
-      }
-      return;
+  const void* src = static_cast<const char*>(row) + dtype_row_bytes(dtype, first);
+  if (active_isa() == Isa::portable || dtype == DType::f32) {
+    dtype_to_f32(dtype, src, n, out);
+  } else if (dtype == DType::f16) {
+    f16_row_avx2(static_cast<const uint16_t*>(src), n, out);
+  } else if (dtype == DType::bf16) {
+    bf16_row_avx2(static_cast<const uint16_t*>(src), n, out);
+  } else {
+    q8_0_row_avx2(static_cast<const BlockQ8_0*>(src), n / kQ8Block, out);
   }
 }
 

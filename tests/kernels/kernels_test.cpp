@@ -9,25 +9,14 @@
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/kernels/reference.h"
+#include "kernel_test_util.h"
 
 namespace mm::kernels {
 namespace {
 
-std::vector<float> random_vec(size_t n, uint64_t seed, float scale = 1.0f) {
-  Rng rng(seed);
-  std::vector<float> v(n);
-  for (auto& x : v) x = static_cast<float>((rng.uniform() * 2.0 - 1.0) * scale);
-  return v;
-}
+using testing_util::random_vec;
+using KernelTest = testing_util::IsaTest;
 
-class KernelTest : public ::testing::TestWithParam<Isa> {
- protected:
-  void SetUp() override {
-    if (static_cast<int>(GetParam()) > static_cast<int>(best_isa())) GTEST_SKIP() << "CPU lacks " << isa_name(GetParam());
-    set_isa(GetParam());
-  }
-  void TearDown() override { set_isa(best_isa()); }
-};
 
 // |got - ref| <= rel * sum_k |x_k w_k| + abs: the error a float dot product of that size may make.
 void expect_linear_close(const std::vector<float>& got, const std::vector<float>& ref,

@@ -10,16 +10,13 @@
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/kernels/reference.h"
+#include "kernel_test_util.h"
 
 namespace mm::kernels {
 namespace {
 
-std::vector<float> random_vec(size_t n, uint64_t seed, float scale = 1.0f) {
-  Rng rng(seed);
-  std::vector<float> v(n);
-  for (auto& x : v) x = static_cast<float>((rng.uniform() * 2.0 - 1.0) * scale);
-  return v;
-}
+using testing_util::random_vec;
+using TypedTest = testing_util::IsaTest;
 
 // A (rows, cols) matrix stored in `dtype`, and the same values widened to f32.
 struct Stored {
@@ -39,15 +36,6 @@ Stored make_stored(DType dtype, int64_t rows, int64_t cols, uint64_t seed) {
   dtype_to_f32(dtype, s.bytes.data(), rows * cols, s.widened.data());
   return s;
 }
-
-class TypedTest : public ::testing::TestWithParam<Isa> {
- protected:
-  void SetUp() override {
-    if (static_cast<int>(GetParam()) > static_cast<int>(best_isa())) GTEST_SKIP() << "CPU lacks " << isa_name(GetParam());
-    set_isa(GetParam());
-  }
-  void TearDown() override { set_isa(best_isa()); }
-};
 
 TEST_P(TypedTest, RowsConvertExactly) {
   for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
