@@ -53,7 +53,8 @@ int main(int argc, char** argv) {
   CLI::Option* mesh = app.add_option("--mesh", q.mesh_path, "with --quality: tokens and points from this mesh (default random)")
                           ->needs(quality);
   app.add_option("--seed", q.seed, "with --quality: seed of the points and random tokens (default 0)")->needs(quality);
-  app.add_option("--kv-type", o.kv_dtype, "KV cache dtype: f32 (default) | f16 (with --quality: of --model)");
+  std::string kv_type = "f32";
+  app.add_option("--kv-type", kv_type, "KV cache dtype: f32 (default) | f16 (with --quality: of --model)");
   app.add_option("--isa", isa, "force the kernels' instruction set: avx512 | avx2 | portable");
   app.add_flag("--json", json, "print one JSON object instead of the table");
   app.add_option("--json-out", replay.json_path, "with --replay: also write the JSON object to this file")
@@ -73,8 +74,9 @@ int main(int argc, char** argv) {
       return mm::report_error(kTool, mm::usage_error("--isa: unknown instruction set '" + isa + "'"));
     }
   }
-  const mm::Result<mm::DType> kv = mm::parse_kv_dtype(o.kv_dtype, "--kv-type");
+  const mm::Result<mm::DType> kv = mm::parse_kv_dtype(kv_type, "--kv-type");
   if (!kv.ok()) return mm::report_error(kTool, kv.status());
+  o.kv_dtype = *kv;
   std::string out;
   if (replay_option->count() > 0) {
     replay.model_path = o.model_path;

@@ -108,8 +108,7 @@ void weighted_sum(const float* p, const typename E::T* v, int64_t v_row, int n, 
 
 // Head h's keys or values as a matrix of n rows.
 Matrix head_rows(const AttentionArgs& a, const void* base, int64_t row, int64_t head, int h, int64_t n) {
-  const int64_t elem = a.kv_dtype == DType::f32 ? 4 : 2;
-  return {a.kv_dtype, static_cast<const char*>(base) + h * head * elem, n, a.head_dim, row};
+  return {a.kv_dtype, static_cast<const char*>(base) + dtype_row_bytes(a.kv_dtype, h * head), n, a.head_dim, row};
 }
 
 inline int visible_keys(const AttentionArgs& a, int i) {

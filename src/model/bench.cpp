@@ -184,9 +184,8 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   MM_ASSIGN_OR_RETURN(Condition cond, build_patch_condition(model, inputs, o.n_threads));
   r.encoder_seconds = now_seconds() - t0;
 
-  MM_ASSIGN_OR_RETURN(const DType kv, parse_kv_dtype(o.kv_dtype, "--kv-type"));
-  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads, kv));
-  r.kv_dtype = dtype_name(kv);
+  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads, o.kv_dtype));
+  r.kv_dtype = dtype_name(o.kv_dtype);
   const BandwidthProbe probe = model_file_probe(loaded.file, o.interleave_min_bytes, o.n_threads);
   r.bandwidth_interleaved = bool(probe);
   // Short context: from [BOS].

@@ -44,29 +44,24 @@ constexpr int64_t kChunkRows = 2304;
 // Sequences longer than this would lose exactness of float(position) in RoPE.
 constexpr int64_t kMaxSequence = int64_t(1) << 24;
 
-// An uninitialised float buffer: pages are touched (and become resident) only when written.
-struct Buffer {
-  std::unique_ptr<float[]> data;
+// An uninitialised buffer: pages are touched (and become resident) only when written.
+template <class T>
+struct BasicBuffer {
+  std::unique_ptr<T[]> data;
   size_t size = 0;
   void ensure(size_t n) {
     if (n > size) {
-      data.reset(new float[n]);
+      data.reset(new T[n]);
       size = n;
     }
   }
-  float* get() const { return data.get(); }
+  T* get() const { return data.get(); }
 };
-
-// Uninitialised bytes, as Buffer.
-struct Bytes {
-  std::unique_ptr<unsigned char[]> data;
-  void allocate(size_t n) { data.reset(new unsigned char[n]); }
-  unsigned char* get() const { return data.get(); }
-};
+using Buffer = BasicBuffer<float>;
 
 struct LayerCache {
-  Bytes k;  // (n_head, capacity, head_size) of the KV dtype
-  Bytes v;  // (n_head, capacity, head_size)
+  BasicBuffer<unsigned char> k;  // (n_head, capacity, head_size) of the KV dtype
+  BasicBuffer<unsigned char> v;  // (n_head, capacity, head_size)
 };
 
 struct CondKV {
@@ -95,7 +90,6 @@ struct Session::Impl {
   const Model* model = nullptr;
   int nt = 1;
   DType kv_dtype = DType::f32;
-  int64_t kv_elem = 4;    // bytes per KV cache element
   int n_ctx = 0;
   std::vector<LevelState> levels;
   std::vector<int32_t> tokens;
@@ -188,8 +182,8 @@ struct Session::Impl {
       for (int h = 0; h < H; ++h) {
         k::rope_apply(row + h * D, D, cos_t + int64_t(i) * half, sin_t + int64_t(i) * half);
         k::rope_apply(row + C + h * D, D, cos_t + int64_t(i) * half, sin_t + int64_t(i) * half);
-        f32_to_dtype(kv_dtype, row + C + h * D, D, kc + (h * cap + slot) * D * kv_elem);
-        f32_to_dtype(kv_dtype, row + 2 * C + h * D, D, vc + (h * cap + slot) * D * kv_elem);
+        f32_to_dtype(kv_dtype, row + C + h * D, D, kc + dtype_row_bytes(kv_dtype, (h * cap + slot) * D));
+        f32_to_dtype(kv_dtype, row + 2 * C + h * D, D, vc + dtype_row_bytes(kv_dtype, (h * cap + slot) * D));
       }
     }
     const int r0 = last_only ? m - 1 : 0;
@@ -253,7 +247,7 @@ struct Session::Impl {
       k::silu_mul(g.get(), u.get(), g.get(), int64_t(nq) * I);
       k::linear(g.get(), I, w.mlp_w3, nullptr, x, C, nq, nt, true);
     }
-    if (rows == 1) kv_bytes += double(t0 + 1) * 2 * C * kv_elem + double(n_ctx) * 2 * C * sizeof(float);
+    if (rows == 1) kv_bytes += double(dtype_row_bytes(kv_dtype, (t0 + 1) * 2 * C)) + double(n_ctx) * 2 * C * sizeof(float);
   }
 
   const float* h_at(const LevelState& st, int64_t t, int64_t t0) const {
@@ -367,7 +361,6 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
   impl->model = &model;
   impl->nt = std::max(1, n_threads);
   impl->kv_dtype = kv_dtype;
-  impl->kv_elem = kv_dtype == DType::f32 ? 4 : 2;
   impl->n_ctx = condition.n_tokens;
   impl->zeros.assign(size_t(C), 0.0f);
   impl->logits.assign(size_t(d.vocab_size), 0.0f);
@@ -395,13 +388,13 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
     st.capacity = model.level_capacity(l);
     st.shorten = d.levels[l].shorten;
     max_shorten = std::max(max_shorten, st.shorten);
-    const size_t cache_bytes = size_t(H) * size_t(st.capacity) * D * size_t(impl->kv_elem);
+    const size_t cache_bytes = size_t(dtype_row_bytes(kv_dtype, int64_t(H) * st.capacity * D));
     st.pre.resize(lw.pre.size());
     st.post.resize(lw.post.size());
     for (auto* caches : {&st.pre, &st.post}) {
       for (LayerCache& c : *caches) {
-        c.k.allocate(cache_bytes);
-        c.v.allocate(cache_bytes);
+        c.k.ensure(cache_bytes);
+        c.v.ensure(cache_bytes);
       }
     }
     for (const BlockWeights& w : lw.pre) st.cond_pre.push_back(make_cond(w));

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "meshmosaic/core/status.h"
+#include "meshmosaic/kernels/dtype.h"
 
 namespace mm {
 
@@ -17,7 +18,7 @@ struct BenchOptions {
   int n_points = 0;           // 0: the config's n_points
   bool full_window = true;    // also time decoding near the end of a full window (needs a long prefill)
   double bandwidth_gib = 2.0; // buffer of the bandwidth measurement
-  std::string kv_dtype = "f32";  // of the KV cache: f32 | f16
+  DType kv_dtype = DType::f32;   // of the KV cache: f32 | f16
   // Model files at least this large serve as the buffer of bandwidth passes between timed rounds
   // (smaller ones would sit in the caches and measure those).
   size_t interleave_min_bytes = size_t(1) << 30;
