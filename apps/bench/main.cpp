@@ -8,6 +8,7 @@
 #include <cstdio>
 
 #include "../common/parse.h"
+#include "../common/progress.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/bench.h"
@@ -82,7 +83,7 @@ int main(int argc, char** argv) {
     replay.model_path = o.model_path;
     replay.threads = threads;
     replay.kv_dtype = *kv;
-    replay.progress = ::isatty(STDERR_FILENO);
+    if (::isatty(STDERR_FILENO)) replay.progress = mm::stderr_progress(kTool, false);
     auto r = mm::run_replay(replay);
     if (!r.ok()) return mm::report_error(kTool, r.status());
     out = json ? r->to_json() + "\n" : r->to_table();

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "../common/parse.h"
+#include "../common/progress.h"
 #include "meshmosaic/core/cli.h"
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/pipeline/default_model.h"
@@ -53,7 +54,8 @@ int main(int argc, char** argv) {
   app.add_option("--report", o.report_path, "write a JSON report here");
   app.add_option("--dump-patches", o.dump_dir, "write each input and generated patch and the labels here");
   app.add_flag("--color-patches", o.color_patches, "colour faces by patch (PLY output)");
-  app.add_flag("--quiet,-q", o.quiet, "print nothing but errors");
+  bool quiet = false;
+  app.add_flag("--quiet,-q", quiet, "print nothing but errors");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, tool)) return *exit_code;
   const mm::Result<int> up_axis = mm::parse_up_axis(up);
@@ -66,16 +68,17 @@ int main(int argc, char** argv) {
     if (const auto found = mm::find_default_model()) {
       o.model_path = found->path;
       if (found->temperature && temperature->count() == 0) o.temperature = *found->temperature;
-      if (!o.quiet && !found->notice.empty()) std::fprintf(stderr, "%s: %s\n", tool, found->notice.c_str());
+      if (!quiet && !found->notice.empty()) std::fprintf(stderr, "%s: %s\n", tool, found->notice.c_str());
     }
   }
-  o.progress_tty = ::isatty(STDERR_FILENO);
+  if (!quiet) o.progress = mm::stderr_progress(tool, ::isatty(STDERR_FILENO));
   o.interrupt = &g_interrupted;
   std::signal(SIGINT, on_sigint);
 
   const auto report = mm::run_meshmosaic(o, mm::model_generator_factory());
   if (!report.ok()) return mm::report_error(tool, report.status());
-  if (!o.quiet) {
+  if (!quiet) {
+    mm::print_max_faces_stop(tool, *report, o.max_faces);
     std::fprintf(stderr, "meshmosaic: %s: %zu faces -> %s: %zu faces in %zu patches, %.1fs (%zu boundary edges, %zu non-manifold edges)\n",
                  o.input_path.c_str(), report->input_faces, o.output_path.c_str(), report->output_faces,
                  report->patches_generated, report->total_seconds, report->boundary_edges, report->non_manifold_edges);

@@ -1,7 +1,5 @@
 #include "meshmosaic/model/bench.h"
 
-#include <sys/resource.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
@@ -10,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "meshmosaic/core/process.h"
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/kernels/bandwidth.h"
 #include "meshmosaic/kernels/kernels.h"
@@ -27,31 +26,6 @@ double now_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-// User + system CPU time of the whole process (all threads).
-double cpu_seconds() {
-  struct rusage ru {};
-  getrusage(RUSAGE_SELF, &ru);
-  return double(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) + 1e-6 * double(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
-}
-
-int64_t status_kb(const char* key) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  const std::string k = std::string(key) + ":";
-  while (std::getline(in, line)) {
-    if (line.rfind(k, 0) == 0) return std::atoll(line.c_str() + k.size());
-  }
-  return 0;
-}
-
-// 1-minute load average: the machine may be shared, and the figures are only as good as the
-// CPU time the benchmark actually got.
-double load_average() {
-  std::ifstream in("/proc/loadavg");
-  double v = -1.0;
-  in >> v;
-  return v;
-}
 
 std::vector<int32_t> random_tokens(int n, int vocab, int bos, uint64_t seed) {
   Rng rng(seed);
@@ -111,13 +85,13 @@ Result<DecodeFigure> time_steps(Session& session, int steps, double weight_bytes
   double kv = 0.0, dt = 0.0, cpu = 0.0;
   for (int done = 0; done < steps;) {
     const int n = std::min(kRoundSteps, steps - done);
-    const double t0 = now_seconds(), c0 = cpu_seconds();
+    const double t0 = now_seconds(), c0 = process_cpu_seconds();
     for (int i = 0; i < n; ++i) {
       MM_RETURN_IF_ERROR(session.step(static_cast<int32_t>(rng.below(uint64_t(c.decoder.vocab_size - 2)))).status());
       kv += session.last_step_kv_bytes();
     }
     const double round_seconds = now_seconds() - t0;
-    cpu += cpu_seconds() - c0;
+    cpu += process_cpu_seconds() - c0;
     dt += round_seconds;
     done += n;
     // A short last round does not count (noisier), unless it is the only one.
@@ -155,7 +129,7 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   r.load_seconds = now_seconds() - t0;
   // Open + validate + bind maps the file and copies nothing: this is the resident set before any
   // weight is read.
-  r.rss_after_load_bytes = status_kb("VmRSS") * 1024;
+  r.rss_after_load_bytes = process_status_bytes("VmRSS");
   const Model& model = loaded.model;
   const ModelConfig& c = model.config();
   const DecoderConfig& d = c.decoder;
@@ -196,10 +170,10 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
   // Prefill of a rebuild-sized prompt, then decoding after it.
   const auto prompt = random_tokens(r.prefill_tokens, d.vocab_size, c.vocab.bos, 3);
   t0 = now_seconds();
-  const double c0 = cpu_seconds();
+  const double c0 = process_cpu_seconds();
   MM_RETURN_IF_ERROR(session.begin(prompt).status());
   r.prefill_seconds = now_seconds() - t0;
-  r.prefill_cpu_share = (cpu_seconds() - c0) / (r.prefill_seconds * o.n_threads);
+  r.prefill_cpu_share = (process_cpu_seconds() - c0) / (r.prefill_seconds * o.n_threads);
   r.prefill_tokens_per_s = r.prefill_tokens / r.prefill_seconds;
   if (r.prefill_tokens + o.decode_steps <= d.window) {
     MM_ASSIGN_OR_RETURN(r.mid_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 4, probe));
@@ -212,11 +186,9 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
     MM_ASSIGN_OR_RETURN(r.full_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 6, probe));
   }
 
-  struct rusage ru {};
-  getrusage(RUSAGE_SELF, &ru);
-  r.peak_rss_bytes = int64_t(ru.ru_maxrss) * 1024;
-  r.rss_file_bytes = status_kb("RssFile") * 1024;
-  r.rss_anon_bytes = status_kb("RssAnon") * 1024;
+  r.peak_rss_bytes = peak_rss_bytes();
+  r.rss_file_bytes = process_status_bytes("RssFile");
+  r.rss_anon_bytes = process_status_bytes("RssAnon");
 
   r.load_average_end = load_average();
   // Last, so that its buffer does not count in the peak resident memory above.

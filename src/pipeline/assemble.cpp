@@ -11,10 +11,11 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <unordered_map>
 #include <unordered_set>
 
 #include "meshmosaic/core/random.h"
-#include "meshmosaic/mesh/preprocess.h"
+#include "meshmosaic/pipeline/centroid_grid.h"
 
 namespace mm {
 
@@ -66,12 +67,29 @@ std::vector<char> open_boundary_vertices(const Mesh& patch) {
 }  // namespace
 
 struct Assembler::Impl {
+  explicit Impl(double cell_size) : centroids(cell_size) {}
+
+  // Corners of face f in the order mesh() lists them.
+  Face corners(int32_t f) const {
+    Face c;
+    int k = 0;
+    for (const auto vh : mesh.fv_range(mesh.face_handle(f))) c[k++] = vh.idx();
+    return c;
+  }
+  Vec3 point(int32_t v) const {
+    const auto p = mesh.point(mesh.vertex_handle(v));
+    return {p[0], p[1], p[2]};
+  }
+
   HalfEdgeMesh mesh;
   std::vector<double> error_bound;  // (n_vertices): e(u) of the merge rule
   std::unordered_set<std::array<int32_t, 3>, TripleHash> face_keys;  // sorted vertex triples
+  CentroidGrid centroids;                                           // of every face
+  double max_face_reach = 0;
+  std::vector<std::vector<int32_t>> faces_of_patch;                  // patch id -> faces
 };
 
-Assembler::Assembler() : impl_(std::make_unique<Impl>()) {
+Assembler::Assembler(double index_cell_size) : impl_(std::make_unique<Impl>(index_cell_size)) {
   // OpenMesh reports every refused face on its error stream; refusals are expected and counted.
   omerr().disable();
 }
@@ -188,6 +206,12 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
       ++report.split_faces;
     }
     impl_->face_keys.insert(key);
+    const Face corners = impl_->corners(fh.idx());
+    const Vec3 centroid = (impl_->point(corners[0]) + impl_->point(corners[1]) + impl_->point(corners[2])) / 3.0;
+    impl_->centroids.add(fh.idx(), centroid);
+    for (int32_t v : corners) impl_->max_face_reach = std::max(impl_->max_face_reach, (impl_->point(v) - centroid).norm());
+    if (impl_->faces_of_patch.size() <= static_cast<size_t>(patch_id)) impl_->faces_of_patch.resize(patch_id + 1);
+    impl_->faces_of_patch[patch_id].push_back(fh.idx());
     face_patch_.push_back(patch_id);
     ++report.added_faces;
   }
@@ -198,16 +222,36 @@ Mesh Assembler::mesh() const {
   const HalfEdgeMesh& m = impl_->mesh;
   Mesh out;
   out.vertices.reserve(m.n_vertices());
-  for (const auto vh : m.vertices()) {
-    const auto p = m.point(vh);
-    out.vertices.emplace_back(p[0], p[1], p[2]);
-  }
+  for (const auto vh : m.vertices()) out.vertices.push_back(impl_->point(vh.idx()));
   out.faces.reserve(m.n_faces());
-  for (const auto fh : m.faces()) {
-    Face f;
-    int k = 0;
-    for (const auto vh : m.fv_range(fh)) f[k++] = vh.idx();
-    out.faces.push_back(f);
+  for (const auto fh : m.faces()) out.faces.push_back(impl_->corners(fh.idx()));
+  return out;
+}
+
+const std::vector<int32_t>& Assembler::faces_of_patch(int32_t patch_id) const {
+  static const std::vector<int32_t> none;
+  if (patch_id < 0 || static_cast<size_t>(patch_id) >= impl_->faces_of_patch.size()) return none;
+  return impl_->faces_of_patch[patch_id];
+}
+
+double Assembler::max_face_reach() const { return impl_->max_face_reach; }
+
+std::vector<int32_t> Assembler::faces_with_centroid_in(const BoundingBox& box) const {
+  return impl_->centroids.faces_in(box);
+}
+
+Mesh Assembler::extract_faces(const std::vector<int32_t>& face_ids, const SimilarityTransform* t) const {
+  Mesh out;
+  std::unordered_map<int32_t, int32_t> remap;
+  out.faces.reserve(face_ids.size());
+  for (int32_t f : face_ids) {
+    Face face = impl_->corners(f);
+    for (int32_t& v : face) {
+      const auto [it, added] = remap.try_emplace(v, static_cast<int32_t>(out.vertices.size()));
+      if (added) out.vertices.push_back(t ? t->apply(impl_->point(v)) : impl_->point(v));
+      v = it->second;
+    }
+    out.faces.push_back(face);
   }
   return out;
 }

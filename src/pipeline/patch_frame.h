@@ -6,6 +6,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -65,6 +66,15 @@ inline std::vector<float> pack_points(const SurfaceSamples& samples, const Simil
   return packed;
 }
 
+// Cell of the spatial index over generated faces: half the extent of a typical patch (area per
+// patch, as a square), so a boundary query visits a few cells whatever the size of the shape.
+inline double boundary_index_cell(const Mesh& shape, int patch_faces) {
+  double area = 0;
+  for (size_t f = 0; f < shape.faces.size(); ++f) area += face_area(shape, f);
+  const double per_patch = area * std::max(patch_faces, 1) / std::max<double>(double(shape.faces.size()), 1.0);
+  return per_patch > 0 ? 0.5 * std::sqrt(per_patch) : 1.0;
+}
+
 // What a patch is conditioned on, before point sampling.
 struct PatchFrame {
   std::vector<int32_t> boundary;     // faces of the already generated mesh, nearest first
@@ -75,25 +85,44 @@ struct PatchFrame {
 };
 
 // Boundary selection (step 4.1), local frame around the patch and its boundary (4.2) and the
-// boundary tokens (4.4). `generated` holds the faces made so far, in the shape frame.
-inline PatchFrame prepare_patch_frame(const Mesh& generated, const Mesh& input, const std::vector<int32_t>& patch_faces,
+// boundary tokens (4.4). `nearby` and `max_face_reach` are the generated faces, as
+// select_boundary_faces takes them; pf.boundary holds their ids.
+inline PatchFrame prepare_patch_frame(const std::function<NearbyFaces(const BoundingBox&)>& nearby, double max_face_reach,
+                                      const Mesh& input, const std::vector<int32_t>& patch_faces,
                                       const BoundaryOptions& options) {
   PatchFrame pf;
-  pf.boundary = select_boundary_faces(generated, input, patch_faces, options);
+  const BoundarySelection selection = select_boundary_faces(nearby, max_face_reach, input, patch_faces, options);
+  const Mesh& generated = selection.nearby.mesh;
+  const std::vector<int32_t>& chosen = selection.chosen;
   BoundingBox box = bounding_box(input, patch_faces);
-  if (!pf.boundary.empty()) {
-    const BoundingBox b = bounding_box(generated, pf.boundary);
+  if (!chosen.empty()) {
+    const BoundingBox b = bounding_box(generated, chosen);
     box.min = box.min.cwiseMin(b.min);
     box.max = box.max.cwiseMax(b.max);
   }
   pf.to_local = normalization_transform(box, 0.95);
   pf.patch_local = extract_faces(input, patch_faces, &pf.to_local);
-  if (!pf.boundary.empty()) {
-    pf.boundary_local = extract_faces(generated, pf.boundary, &pf.to_local);
+  if (!chosen.empty()) {
+    pf.boundary_local = extract_faces(generated, chosen, &pf.to_local);
     auto tokens = tokenize(pf.boundary_local, TokenizeMode::in_frame);
     if (tokens.ok()) pf.boundary_tokens = std::move(tokens->serialization.tokens);
   }
+  pf.boundary.reserve(chosen.size());
+  for (int32_t f : chosen) pf.boundary.push_back(selection.nearby.ids[f]);
   return pf;
+}
+
+// The same for a patch of an assembly in progress: only the assembled faces near the patch are
+// looked at.
+inline PatchFrame prepare_patch_frame(const Assembler& assembler, const Mesh& input,
+                                      const std::vector<int32_t>& patch_faces, const BoundaryOptions& options) {
+  const auto nearby = [&assembler](const BoundingBox& box) {
+    NearbyFaces n;
+    n.ids = assembler.faces_with_centroid_in(box);
+    n.mesh = assembler.extract_faces(n.ids);
+    return n;
+  };
+  return prepare_patch_frame(nearby, assembler.max_face_reach(), input, patch_faces, options);
 }
 
 // Glue translation: how far the boundary moves when seen on this patch's grid, on average.
@@ -133,9 +162,11 @@ inline PostprocessedMesh decode_patch_tokens(const std::vector<Token>& tokens, b
 inline AssembleReport assemble_patch(Assembler& assembler, const Mesh& generated, const PatchInfo& patch, int32_t id,
                                      const SimilarityTransform& to_local, const Vec3& displacement) {
   std::vector<int32_t> seam_faces;
-  for (size_t f = 0; f < assembler.face_patch().size(); ++f)
-    if (std::binary_search(patch.neighbours.begin(), patch.neighbours.end(), assembler.face_patch()[f]))
-      seam_faces.push_back(static_cast<int32_t>(f));
+  for (int32_t neighbour : patch.neighbours) {
+    const std::vector<int32_t>& faces = assembler.faces_of_patch(neighbour);
+    seam_faces.insert(seam_faces.end(), faces.begin(), faces.end());
+  }
+  std::sort(seam_faces.begin(), seam_faces.end());
   const double grid_extent = 2.0 / vocab::quant_levels;  // one cell of [-1, 1] at 512 levels
   return assembler.add_patch(generated, id, seam_faces, grid_extent / to_local.scale, displacement);
 }

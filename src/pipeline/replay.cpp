@@ -1,7 +1,6 @@
 #include "meshmosaic/pipeline/replay.h"
 
 #include <omp.h>
-#include <sys/resource.h>
 
 #include <chrono>
 #include <cstdio>
@@ -11,6 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "meshmosaic/core/process.h"
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/patch_engine.h"
 #include "meshmosaic/model/sampler.h"
@@ -26,19 +26,6 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
-// User + system CPU time of the whole process (all threads).
-double cpu_seconds() {
-  struct rusage ru {};
-  getrusage(RUSAGE_SELF, &ru);
-  return double(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) + 1e-6 * double(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
-}
-
-double load_average() {
-  std::ifstream in("/proc/loadavg");
-  double v = -1.0;
-  in >> v;
-  return v;
-}
 
 class ReplayGenerator final : public PatchGenerator {
  public:
@@ -186,7 +173,7 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   run.retries = 0;
   run.threads = o.threads;
   run.kv_dtype = o.kv_dtype;
-  run.quiet = !o.progress;
+  run.progress = o.progress;
 
   ReplayReport r;
   r.input_path = o.input_path;
@@ -194,7 +181,7 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   r.load_average_start = load_average();
   auto log = std::make_shared<ReplayLog>();
   const auto start = Clock::now();
-  const double cpu_start = cpu_seconds();
+  const double cpu_start = process_cpu_seconds();
   auto ran = run_meshmosaic(run, replay_generator_factory(log));
   if (!ran.ok()) {
     // Errors of the per-patch work (the tokenizer's) name no file: they are about the input.
@@ -206,7 +193,7 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   }
   r.run = std::move(*ran);
   r.total_seconds = seconds_since(start);
-  const double cpu = cpu_seconds() - cpu_start;
+  const double cpu = process_cpu_seconds() - cpu_start;
   r.load_average_end = load_average();
 
   if (log->patches.size() != r.run.patches.size()) {
@@ -223,15 +210,13 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   r.parameters = log->parameters;
   r.model_file_bytes = log->model_file_bytes;
   r.dtypes = log->dtypes;
-  struct rusage ru {};
-  getrusage(RUSAGE_SELF, &ru);
-  r.peak_rss_bytes = int64_t(ru.ru_maxrss) * 1024;
+  r.peak_rss_bytes = peak_rss_bytes();
 
   const RunReport& run_report = r.run;
   r.load_seconds = run_report.load_seconds;
   r.model_load_seconds = log->model_load_seconds;
-  r.segment_seconds = run_report.segment_seconds;
-  r.sample_seconds = run_report.sample_seconds;
+  r.segment_seconds = run_report.segment_seconds + run_report.order_seconds;
+  r.prepare_seconds = run_report.prepare_seconds;
   for (const ReplayPatch& p : r.patches) {
     r.encoder_seconds += p.encoder_seconds;
     r.prefill_seconds += p.prefill_seconds;
@@ -243,10 +228,10 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   }
   r.generate_other_seconds =
       run_report.generate_seconds - (r.encoder_seconds + r.prefill_seconds + r.decode_seconds + r.oracle_seconds);
-  r.assemble_seconds = run_report.assemble_seconds;
+  r.assemble_seconds = run_report.assemble_seconds + run_report.finish_seconds;
   r.write_seconds = run_report.write_seconds;
-  r.other_seconds = r.total_seconds - (run_report.load_seconds + run_report.segment_seconds + run_report.sample_seconds +
-                                       run_report.generate_seconds + run_report.assemble_seconds + run_report.write_seconds);
+  r.other_seconds = r.total_seconds - (r.load_seconds + r.segment_seconds + r.prepare_seconds +
+                                       run_report.generate_seconds + r.assemble_seconds + r.write_seconds);
   if (!o.json_path.empty()) MM_RETURN_IF_ERROR(write_text_atomically(o.json_path, r.to_json() + "\n"));
   return r;
 }
@@ -309,7 +294,7 @@ std::string ReplayReport::to_json() const {
       {"seconds",
        {{"load", load_seconds},
         {"segment", segment_seconds},
-        {"sample", sample_seconds},
+        {"prepare", prepare_seconds},
         {"encoder", encoder_seconds},
         {"prefill", prefill_seconds},
         {"decode", decode_seconds},
@@ -356,7 +341,7 @@ std::string ReplayReport::to_table() const {
   stage("load (mesh + model)", load_seconds);
   line("%-36s %10.3f\n", "  of which the model", model_load_seconds);
   stage("segmentation + order", segment_seconds);
-  stage("sampling (boundary, frames, clouds)", sample_seconds);
+  stage("prepare (boundary, frames, clouds)", prepare_seconds);
   stage("encoder (condition)", encoder_seconds);
   stage("prefill", prefill_seconds);
   stage("decoding", decode_seconds);

@@ -34,10 +34,6 @@ using patch_frame::seed_local_points;
 using patch_frame::seed_sampling;
 using Clock = std::chrono::steady_clock;
 
-double seconds_since(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
 Status validate(const RunOptions& o) {
   if (o.input_path.empty() || (o.write_output && o.output_path.empty()))
     return usage_error("an input and an output path are required");
@@ -105,23 +101,259 @@ void final_cleanup(Mesh& mesh, std::vector<int32_t>& face_patch) {
   clean_mesh(mesh);  // only unreferenced vertices are left to drop
 }
 
-void print_progress(const RunOptions& o, size_t done, size_t total, const PatchReport& p, double elapsed,
-                    size_t tokens_total, double generate_seconds) {
-  if (o.quiet) return;
-  const double rate = generate_seconds > 0 ? tokens_total / generate_seconds : 0.0;
-  const double eta = done > 0 ? elapsed / done * (total - done) : 0.0;
-  if (o.progress_tty) {
-    std::fprintf(stderr, "\rmeshmosaic: patch %zu/%zu  %zu faces  %.1f tok/s  %.0fs elapsed  ~%.0fs left   ", done, total,
-                 p.output_faces, rate, elapsed, eta);
-    if (done == total) std::fprintf(stderr, "\n");
-  } else {
-    std::fprintf(stderr, "meshmosaic: patch %zu/%zu (id %d): %zu input faces, %zu boundary faces, %zu tokens, %zu faces, %s, %.2fs\n",
-                 done, total, p.id, p.input_faces, p.boundary_faces, p.generated_tokens, p.output_faces,
-                 p.stop_reason.c_str(), p.seconds);
-  }
+
+// ---- the stages; each takes what it needs and returns what it makes ----
+
+// The input, cleaned, in the shape frame ([-0.95, 0.95] on its longest side).
+struct Shape {
+  Mesh mesh;
+  SimilarityTransform to_shape;       // input frame -> shape frame
+  std::vector<int32_t> labels;        // labels mode: the label of each kept face
+};
+
+Result<std::unique_ptr<PatchGenerator>> open_generator(const RunOptions& o, const GeneratorFactory& make_generator) {
+  if (o.oracle) return make_oracle_generator();
+  if (!make_generator) return internal_error(o.model_path + ": this build has no model engine");
+  return make_generator(o.model_path, EngineOptions{o.threads, o.kv_dtype});
 }
 
+Result<Shape> load_shape(const RunOptions& o, const SegmentOptions& segment_options, RunReport& report) {
+  Shape shape;
+  MM_ASSIGN_OR_RETURN(shape.mesh, read_mesh(o.input_path));
+  report.input_vertices = shape.mesh.n_vertices();
+  report.input_faces = shape.mesh.n_faces();
+  if (segment_options.mode == SegmentMode::labels) {
+    MM_ASSIGN_OR_RETURN(shape.labels, read_face_labels(segment_options.labels_path, shape.mesh.n_faces()));
+    // Cleaning drops faces: keep the labels of the faces that stay.
+    std::vector<int32_t> kept;
+    for (size_t f = 0; f < shape.mesh.n_faces(); ++f) {
+      const Face& t = shape.mesh.faces[f];
+      if (t[0] != t[1] && t[1] != t[2] && t[0] != t[2] && face_cross(shape.mesh, f).squaredNorm() > 0)
+        kept.push_back(shape.labels[f]);
+    }
+    shape.labels = std::move(kept);
+  }
+  clean_mesh(shape.mesh);
+  if (shape.mesh.faces.empty()) return input_error(o.input_path + ": no faces left after removing degenerate faces");
+  shape.to_shape = normalization_transform(bounding_box(shape.mesh), 0.95);
+  apply_transform(shape.mesh, shape.to_shape);
+  return shape;
+}
+
+Result<Segmentation> segment_shape(const RunOptions& o, Shape& shape, const SegmentOptions& segment_options) {
+  Segmentation segmentation;
+  if (segment_options.mode == SegmentMode::labels) {
+    segmentation.labels = std::move(shape.labels);
+    segmentation.n_patches = split_disconnected_labels(shape.mesh, segmentation.labels);
+  } else {
+    MM_ASSIGN_OR_RETURN(segmentation, segment_mesh(shape.mesh, segment_options));
+  }
+  if (!o.dump_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(o.dump_dir, ec);
+    if (ec) return input_error(o.dump_dir + ": cannot create the dump directory: " + ec.message());
+    std::string labels_text;
+    for (int32_t l : segmentation.labels) labels_text += std::to_string(l) + "\n";
+    MM_RETURN_IF_ERROR(write_text_atomically(o.dump_dir + "/labels.txt", labels_text));
+  }
+  return segmentation;
+}
+
+struct Plan {
+  std::vector<PatchInfo> patches;
+  std::vector<int32_t> order;  // patch ids, BFS from the lowest
+};
+
+Plan order_patches(const Mesh& mesh, const Segmentation& segmentation, int up_axis) {
+  Plan plan;
+  plan.patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches);
+  plan.order = bfs_patch_order(plan.patches, up_axis);
+  return plan;
+}
+
+// What every patch's preparation reads; fixed once the patches are ordered.
+struct PatchContext {
+  const RunOptions& options;
+  const Shape& shape;
+  const PatchGenerator& generator;
+  SurfaceSamples global_samples;  // whole shape, shape frame; empty unless the model wants it
+  BoundaryOptions boundary;
+};
+
+Result<PatchContext> make_patch_context(const RunOptions& o, const Shape& shape, const PatchGenerator& generator) {
+  PatchContext context{o, shape, generator, {}, {}};
+  if (generator.points_per_cloud() > 0 && generator.wants_global_points()) {
+    MM_ASSIGN_OR_RETURN(context.global_samples, sample_surface(shape.mesh, generator.points_per_cloud(),
+                                                               derive_seed(o.seed, seed_global_points, 0)));
+  }
+  context.boundary.max_faces = generator.max_boundary_faces();
+  context.boundary.margin = o.boundary_margin * bounding_box(shape.mesh).diagonal();
+  return context;
+}
+
+struct PreparedPatch {
+  patch_frame::PatchFrame frame;
+  Vec3 displacement = Vec3::Zero();  // glue translation, shape frame
+  PatchRequest request;              // everything but the seed and patch_local (set where p rests)
+};
+
+// Boundary from the assembled faces near the patch, local frame, point clouds.
+Result<PreparedPatch> prepare_patch(const PatchContext& c, const Assembler& assembler, const PatchInfo& patch,
+                                    int32_t id) {
+  PreparedPatch p;
+  p.frame = patch_frame::prepare_patch_frame(assembler, c.shape.mesh, patch.faces, c.boundary);
+  p.displacement = patch_frame::glue_displacement(p.frame);
+  PatchRequest& request = p.request;
+  request.temperature = c.options.temperature;
+  request.grammar = c.options.grammar;
+  request.max_tokens = c.options.max_patch_tokens;
+  request.interrupt = c.options.interrupt;
+  request.boundary_tokens = p.frame.boundary_tokens;
+  if (const int n_points = c.generator.points_per_cloud(); n_points > 0) {
+    MM_ASSIGN_OR_RETURN(const SurfaceSamples local, sample_surface(c.shape.mesh, n_points,
+                                                                   derive_seed(c.options.seed, seed_local_points, id),
+                                                                   &patch.faces));
+    request.local_points = pack_points(local, p.frame.to_local);
+    if (c.generator.wants_global_points())
+      request.global_points = pack_points(
+          c.global_samples, c.generator.global_points_in_patch_frame() ? p.frame.to_local : SimilarityTransform{});
+  }
+  return p;
+}
+
+struct GeneratedPatch {
+  Mesh mesh;  // decoded faces, shape frame, before the glue translation
+  PatchResult result;
+  int attempts = 0;
+};
+
+// Generates and decodes, resampling a patch that decodes to nothing.
+Result<GeneratedPatch> generate_patch_mesh(PatchGenerator& generator, PreparedPatch& p, const RunOptions& o,
+                                           int32_t id) {
+  GeneratedPatch g;
+  p.request.patch_local = &p.frame.patch_local;
+  PostprocessedMesh decoded;
+  for (int attempt = 0; attempt <= o.retries; ++attempt) {
+    g.attempts = attempt + 1;
+    p.request.seed = derive_seed(o.seed, seed_sampling, id, attempt);
+    MM_ASSIGN_OR_RETURN(g.result, generator.generate(p.request));
+    if (g.result.stop == StopReason::interrupted) return Status(ErrorCode::interrupted, "interrupted");
+    decoded = patch_frame::decode_patch_tokens(g.result.tokens, g.result.stop == StopReason::eos,
+                                               generator.decode_swaps_xz());
+    if (!decoded.mesh.faces.empty()) break;
+    g.result.stop = StopReason::decode_failure;
+  }
+  g.mesh = std::move(decoded.mesh);
+  for (Vec3& v : g.mesh.vertices) v = p.frame.to_local.invert(v);
+  return g;
+}
+
+// Glues the patch into the assembly; with --dump-patches also writes its input and output.
+Status assemble_generated(Assembler& assembler, const GeneratedPatch& g, const PreparedPatch& p, const PatchInfo& patch,
+                          int32_t id, const Shape& shape, const RunOptions& o, PatchReport& pr) {
+  const AssembleReport added = patch_frame::assemble_patch(assembler, g.mesh, patch, id, p.frame.to_local, p.displacement);
+  pr.output_faces = added.added_faces;
+  pr.merged_vertices = added.merged_vertices;
+  pr.duplicate_faces = added.duplicate_faces;
+  pr.split_faces = added.split_faces;
+  if (o.dump_dir.empty()) return {};
+  Mesh input_part = extract_faces(shape.mesh, patch.faces);
+  invert_transform(input_part, shape.to_shape);
+  char name[64];
+  std::snprintf(name, sizeof(name), "/patch_%04d_input.ply", id);
+  MM_RETURN_IF_ERROR(write_mesh(o.dump_dir + name, input_part));
+  if (g.mesh.faces.empty()) return {};
+  Mesh generated = g.mesh;
+  invert_transform(generated, shape.to_shape);
+  std::snprintf(name, sizeof(name), "/patch_%04d_generated.ply", id);
+  return write_mesh(o.dump_dir + name, generated);
+}
+
+PatchReport describe_patch(int32_t id, const PatchInfo& patch, const PreparedPatch& p, const GeneratedPatch& g,
+                           const Shape& shape) {
+  PatchReport pr;
+  pr.id = id;
+  pr.input_faces = patch.faces.size();
+  pr.boundary_faces = p.frame.boundary.size();
+  pr.attempts = g.attempts;
+  pr.seconds = g.result.seconds;
+  pr.prompt_tokens = g.result.prompt_tokens;
+  pr.generated_tokens = g.result.tokens.size();
+  pr.tokens_per_second = g.result.seconds > 0 ? g.result.tokens.size() / g.result.seconds : 0.0;
+  pr.stop_reason = stop_reason_name(g.result.stop);
+  for (int a = 0; a < 3; ++a) pr.displacement[a] = p.displacement[a] / shape.to_shape.scale;
+  return pr;
+}
+
+// Clean-up, orientation, back to the input frame, patch colours, edge counts.
+Result<Mesh> finish_mesh(const Assembler& assembler, const Shape& shape, const RunOptions& o, RunReport& report) {
+  Mesh out = assembler.mesh();
+  std::vector<int32_t> face_patch = assembler.face_patch();
+  final_cleanup(out, face_patch);
+  if (out.faces.empty()) return model_error(o.input_path + ": no patch produced any face; nothing to write");
+  fix_orientation(out);
+  invert_transform(out, shape.to_shape);
+  if (o.color_patches) {
+    out.face_colors.resize(out.faces.size());
+    for (size_t f = 0; f < out.faces.size(); ++f) out.face_colors[f] = patch_color(face_patch[f]);
+  }
+  const EdgeStats edges = edge_stats(out);
+  report.boundary_edges = edges.boundary_edges;
+  report.non_manifold_edges = edges.non_manifold_edges;
+  report.output_vertices = out.n_vertices();
+  report.output_faces = out.n_faces();
+  return out;
+}
+
+// Wall time per stage, and the progress events.
+class StageTimer {
+ public:
+  StageTimer(const RunOptions& o, RunReport& report) : options_(o), report_(report) {}
+
+  // Ends the stage running since the last call: its time is added to `seconds`.
+  void end(RunStage stage, double& seconds) {
+    step(seconds);
+    notify(stage, nullptr);
+  }
+  // Adds the time since the last call to `seconds`, without an event (steps of a patch).
+  void step(double& seconds) { seconds += lap_seconds(); }
+  void patch_done(const PatchReport& patch) { notify(RunStage::patches, &patch); }
+  void set_patches_total(size_t n) { patches_total_ = n; }
+  double elapsed() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
+
+ private:
+  double lap_seconds() {
+    const auto now = Clock::now();
+    const double lap = std::chrono::duration<double>(now - last_).count();
+    last_ = now;
+    return lap;
+  }
+  void notify(RunStage stage, const PatchReport* patch) {
+    if (!options_.progress) return;
+    options_.progress(RunProgress{stage, elapsed(), patches_total_, patch, &report_});
+    last_ = Clock::now();  // the callback's own time belongs to no stage
+  }
+
+  const RunOptions& options_;
+  RunReport& report_;
+  const Clock::time_point start_ = Clock::now();
+  Clock::time_point last_ = start_;
+  size_t patches_total_ = 0;
+};
+
 }  // namespace
+
+const char* run_stage_name(RunStage stage) {
+  switch (stage) {
+    case RunStage::load: return "load";
+    case RunStage::segment: return "segment";
+    case RunStage::order: return "order";
+    case RunStage::patches: return "patches";
+    case RunStage::finish: return "finish";
+    case RunStage::write: return "write";
+  }
+  return "unknown";
+}
 
 nlohmann::json RunReport::to_json() const {
   nlohmann::json j;
@@ -132,13 +364,11 @@ nlohmann::json RunReport::to_json() const {
   j["patches_total"] = patches_total;
   j["patches_generated"] = patches_generated;
   j["stopped_at_max_faces"] = stopped_at_max_faces;
-  j["seconds"] = {{"load", load_seconds}, {"segment", segment_seconds}, {"sample", sample_seconds},
-                  {"generate", generate_seconds}, {"assemble", assemble_seconds}, {"write", write_seconds},
-                  {"total", total_seconds}};
-  size_t tokens = 0;
+  j["seconds"] = {{"load", load_seconds},         {"segment", segment_seconds},   {"order", order_seconds},
+                  {"prepare", prepare_seconds},   {"generate", generate_seconds}, {"assemble", assemble_seconds},
+                  {"finish", finish_seconds},     {"write", write_seconds},       {"total", total_seconds}};
   nlohmann::json list = nlohmann::json::array();
   for (const PatchReport& p : patches) {
-    tokens += p.generated_tokens;
     list.push_back({{"id", p.id},
                     {"input_faces", p.input_faces},
                     {"boundary_faces", p.boundary_faces},
@@ -154,205 +384,65 @@ nlohmann::json RunReport::to_json() const {
                     {"seconds", p.seconds},
                     {"tokens_per_second", p.tokens_per_second}});
   }
-  j["generated_tokens"] = tokens;
+  j["generated_tokens"] = generated_tokens;
   j["patches"] = std::move(list);
   return j;
 }
 
 Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& make_generator) {
-  const auto start = Clock::now();
+  RunReport report;
+  StageTimer timer(o, report);
+  const auto interrupted = [&o] { return o.interrupt && o.interrupt->load(); };
   MM_RETURN_IF_ERROR(validate(o));
   MM_ASSIGN_OR_RETURN(SegmentOptions segment_options, parse_segment_mode(o.segment));
   segment_options.seed = o.seed;
   if (o.threads > 0) omp_set_num_threads(o.threads);
-  RunReport report;
 
-  // ---- load ----
-  auto stage = Clock::now();
-  MM_ASSIGN_OR_RETURN(Mesh mesh, read_mesh(o.input_path));
-  std::unique_ptr<PatchGenerator> generator;
-  if (o.oracle) {
-    generator = make_oracle_generator();
-  } else if (!make_generator) {
-    return internal_error(o.model_path + ": this build has no model engine");
-  } else {
-    MM_ASSIGN_OR_RETURN(generator, make_generator(o.model_path, EngineOptions{o.threads, o.kv_dtype}));
-  }
-  segment_options.patch_faces = o.patch_faces > 0 ? o.patch_faces : generator->patch_faces();
+  MM_ASSIGN_OR_RETURN(Shape shape, load_shape(o, segment_options, report));
+  MM_ASSIGN_OR_RETURN(const std::unique_ptr<PatchGenerator> generator, open_generator(o, make_generator));
   report.generator = generator->description();
-  report.input_vertices = mesh.n_vertices();
-  report.input_faces = mesh.n_faces();
-  std::vector<int32_t> outside_labels;
-  if (segment_options.mode == SegmentMode::labels) {
-    MM_ASSIGN_OR_RETURN(outside_labels, read_face_labels(segment_options.labels_path, mesh.n_faces()));
-    // Cleaning drops faces: keep the labels of the faces that stay.
-    std::vector<int32_t> kept;
-    for (size_t f = 0; f < mesh.n_faces(); ++f) {
-      const Face& t = mesh.faces[f];
-      if (t[0] != t[1] && t[1] != t[2] && t[0] != t[2] && face_cross(mesh, f).squaredNorm() > 0)
-        kept.push_back(outside_labels[f]);
-    }
-    outside_labels = std::move(kept);
-  }
-  clean_mesh(mesh);
-  if (mesh.faces.empty()) return input_error(o.input_path + ": no faces left after removing degenerate faces");
-  const SimilarityTransform to_shape = normalization_transform(bounding_box(mesh), 0.95);
-  apply_transform(mesh, to_shape);
-  report.load_seconds = seconds_since(stage);
+  segment_options.patch_faces = o.patch_faces > 0 ? o.patch_faces : generator->patch_faces();
+  timer.end(RunStage::load, report.load_seconds);
 
-  // ---- segment and order ----
-  stage = Clock::now();
-  Segmentation segmentation;
-  if (segment_options.mode == SegmentMode::labels) {
-    segmentation.labels = std::move(outside_labels);
-    segmentation.n_patches = split_disconnected_labels(mesh, segmentation.labels);
-  } else {
-    MM_ASSIGN_OR_RETURN(segmentation, segment_mesh(mesh, segment_options));
-  }
-  const std::vector<PatchInfo> patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches);
-  const std::vector<int32_t> order = bfs_patch_order(patches, o.up_axis);
-  report.patches_total = patches.size();
-  report.segment_seconds = seconds_since(stage);
+  MM_ASSIGN_OR_RETURN(const Segmentation segmentation, segment_shape(o, shape, segment_options));
+  timer.end(RunStage::segment, report.segment_seconds);
 
-  if (!o.dump_dir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(o.dump_dir, ec);
-    if (ec) return input_error(o.dump_dir + ": cannot create the dump directory: " + ec.message());
-    std::string labels_text;
-    for (int32_t l : segmentation.labels) labels_text += std::to_string(l) + "\n";
-    MM_RETURN_IF_ERROR(write_text_atomically(o.dump_dir + "/labels.txt", labels_text));
-  }
+  const Plan plan = order_patches(shape.mesh, segmentation, o.up_axis);
+  report.patches_total = plan.patches.size();
+  timer.set_patches_total(plan.patches.size());
+  MM_ASSIGN_OR_RETURN(const PatchContext context, make_patch_context(o, shape, *generator));
+  timer.end(RunStage::order, report.order_seconds);
 
-  // ---- global point cloud (whole shape, shape frame) ----
-  stage = Clock::now();
-  const int n_points = generator->points_per_cloud();
-  SurfaceSamples global_samples;
-  if (n_points > 0 && generator->wants_global_points()) {
-    MM_ASSIGN_OR_RETURN(global_samples, sample_surface(mesh, n_points, derive_seed(o.seed, seed_global_points, 0)));
-  }
-  report.sample_seconds += seconds_since(stage);
-
-  const double margin = o.boundary_margin * bounding_box(mesh).diagonal();
-  Assembler assembler;
-  size_t tokens_total = 0;
-  for (size_t step = 0; step < order.size(); ++step) {
-    if (o.interrupt && o.interrupt->load()) return Status(ErrorCode::interrupted, "interrupted");
+  Assembler assembler(patch_frame::boundary_index_cell(shape.mesh, segment_options.patch_faces));
+  for (const int32_t id : plan.order) {
+    if (interrupted()) return Status(ErrorCode::interrupted, "interrupted");
     if (o.max_faces > 0 && assembler.n_faces() >= static_cast<size_t>(o.max_faces)) {
       report.stopped_at_max_faces = true;
       break;
     }
-    const int32_t id = order[step];
-    const PatchInfo& patch = patches[id];
-    PatchReport pr;
-    pr.id = id;
-    pr.input_faces = patch.faces.size();
-
-    // Boundary: generated faces near this patch, and the local frame around both.
-    stage = Clock::now();
-    const Mesh assembled = assembler.mesh();
-    BoundaryOptions boundary_options;
-    boundary_options.max_faces = generator->max_boundary_faces();
-    boundary_options.margin = margin;
-    const patch_frame::PatchFrame frame = patch_frame::prepare_patch_frame(assembled, mesh, patch.faces, boundary_options);
-    pr.boundary_faces = frame.boundary.size();
-    const SimilarityTransform& to_local = frame.to_local;
-    PatchRequest request;
-    request.patch_local = &frame.patch_local;
-    request.temperature = o.temperature;
-    request.grammar = o.grammar;
-    request.max_tokens = o.max_patch_tokens;
-    request.interrupt = o.interrupt;
-    request.boundary_tokens = frame.boundary_tokens;
-    const Vec3 displacement = patch_frame::glue_displacement(frame);
-    if (n_points > 0) {
-      MM_ASSIGN_OR_RETURN(const SurfaceSamples local,
-                          sample_surface(mesh, n_points, derive_seed(o.seed, seed_local_points, id), &patch.faces));
-      request.local_points = pack_points(local, to_local);
-      if (generator->wants_global_points())
-        request.global_points =
-            pack_points(global_samples, generator->global_points_in_patch_frame() ? to_local : SimilarityTransform{});
-    }
-    report.sample_seconds += seconds_since(stage);
-
-    // Generate and decode, resampling a patch that decodes to nothing.
-    stage = Clock::now();
-    PostprocessedMesh decoded;
-    PatchResult result;
-    for (int attempt = 0; attempt <= o.retries; ++attempt) {
-      pr.attempts = attempt + 1;
-      request.seed = derive_seed(o.seed, seed_sampling, id, attempt);
-      MM_ASSIGN_OR_RETURN(result, generator->generate(request));
-      if (result.stop == StopReason::interrupted) return Status(ErrorCode::interrupted, "interrupted");
-      decoded = patch_frame::decode_patch_tokens(result.tokens, result.stop == StopReason::eos,
-                                                 generator->decode_swaps_xz());
-      if (!decoded.mesh.faces.empty()) break;
-      result.stop = StopReason::decode_failure;
-    }
-    pr.seconds = result.seconds;
-    pr.prompt_tokens = result.prompt_tokens;
-    pr.generated_tokens = result.tokens.size();
-    pr.tokens_per_second = result.seconds > 0 ? result.tokens.size() / result.seconds : 0.0;
-    pr.stop_reason = stop_reason_name(result.stop);
-    tokens_total += result.tokens.size();
-    report.generate_seconds += seconds_since(stage);
-
-    // Back to the shape frame, glue, assemble.
-    stage = Clock::now();
-    Mesh generated = decoded.mesh;
-    for (Vec3& v : generated.vertices) v = to_local.invert(v);
-    const AssembleReport added = patch_frame::assemble_patch(assembler, generated, patch, id, to_local, displacement);
-    for (int a = 0; a < 3; ++a) pr.displacement[a] = displacement[a] / to_shape.scale;
-    pr.output_faces = added.added_faces;
-    pr.merged_vertices = added.merged_vertices;
-    pr.duplicate_faces = added.duplicate_faces;
-    pr.split_faces = added.split_faces;
-    if (!o.dump_dir.empty()) {
-      Mesh input_part = extract_faces(mesh, patch.faces);
-      invert_transform(input_part, to_shape);
-      invert_transform(generated, to_shape);
-      char name[64];
-      std::snprintf(name, sizeof(name), "/patch_%04d_input.ply", id);
-      MM_RETURN_IF_ERROR(write_mesh(o.dump_dir + name, input_part));
-      if (!generated.faces.empty()) {
-        std::snprintf(name, sizeof(name), "/patch_%04d_generated.ply", id);
-        MM_RETURN_IF_ERROR(write_mesh(o.dump_dir + name, generated));
-      }
-    }
-    report.assemble_seconds += seconds_since(stage);
-    report.patches.push_back(pr);
+    const PatchInfo& patch = plan.patches[id];
+    MM_ASSIGN_OR_RETURN(PreparedPatch prepared, prepare_patch(context, assembler, patch, id));
+    timer.step(report.prepare_seconds);
+    MM_ASSIGN_OR_RETURN(const GeneratedPatch generated, generate_patch_mesh(*generator, prepared, o, id));
+    timer.step(report.generate_seconds);
+    PatchReport& pr = report.patches.emplace_back(describe_patch(id, patch, prepared, generated, shape));
+    MM_RETURN_IF_ERROR(assemble_generated(assembler, generated, prepared, patch, id, shape, o, pr));
+    report.generated_tokens += pr.generated_tokens;
     ++report.patches_generated;
-    print_progress(o, step + 1, order.size(), pr, seconds_since(start), tokens_total, report.generate_seconds);
+    timer.step(report.assemble_seconds);
+    timer.patch_done(pr);
   }
-  if (report.stopped_at_max_faces && !o.quiet)
-    std::fprintf(stderr, "meshmosaic: stopped at --max-faces %lld after %zu of %zu patches\n",
-                 static_cast<long long>(o.max_faces), report.patches_generated, report.patches_total);
+  timer.end(RunStage::patches, report.assemble_seconds);
 
-  // ---- clean-up, orientation, back to the input frame, write ----
-  stage = Clock::now();
-  Mesh out = assembler.mesh();
-  std::vector<int32_t> face_patch = assembler.face_patch();
-  final_cleanup(out, face_patch);
-  if (out.faces.empty()) return model_error(o.input_path + ": no patch produced any face; nothing to write");
-  fix_orientation(out);
-  invert_transform(out, to_shape);
-  if (o.color_patches) {
-    out.face_colors.resize(out.faces.size());
-    for (size_t f = 0; f < out.faces.size(); ++f) out.face_colors[f] = patch_color(face_patch[f]);
-  }
-  const EdgeStats edges = edge_stats(out);
-  report.boundary_edges = edges.boundary_edges;
-  report.non_manifold_edges = edges.non_manifold_edges;
-  report.output_vertices = out.n_vertices();
-  report.output_faces = out.n_faces();
-  report.assemble_seconds += seconds_since(stage);
-  if (o.interrupt && o.interrupt->load()) return Status(ErrorCode::interrupted, "interrupted");
+  MM_ASSIGN_OR_RETURN(const Mesh out, finish_mesh(assembler, shape, o, report));
+  timer.end(RunStage::finish, report.finish_seconds);
+  if (interrupted()) return Status(ErrorCode::interrupted, "interrupted");
 
   if (o.write_output) {
-    stage = Clock::now();
     MM_RETURN_IF_ERROR(write_mesh(o.output_path, out));
-    report.write_seconds = seconds_since(stage);
+    timer.end(RunStage::write, report.write_seconds);
   }
-  report.total_seconds = seconds_since(start);
+  report.total_seconds = timer.elapsed();
   if (!o.report_path.empty()) MM_RETURN_IF_ERROR(write_text_atomically(o.report_path, report.to_json().dump(2) + "\n"));
   return report;
 }

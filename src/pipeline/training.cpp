@@ -10,6 +10,7 @@
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/pipeline/order.h"
+#include "meshmosaic/pipeline/centroid_grid.h"
 #include "meshmosaic/pipeline/segment.h"
 #include "patch_frame.h"
 
@@ -89,12 +90,31 @@ Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const Training
   // in the shape frame, as one mesh (earlier_faces maps its faces back to the input's), or the
   // oracle's assembly of their target tokens.
   std::vector<int32_t> earlier_faces;
-  Assembler oracle_assembly;
+  const double index_cell = patch_frame::boundary_index_cell(mesh, o.patch_faces);
+  CentroidGrid earlier_index(index_cell);  // of earlier_faces, by position in that list
+  double max_face_reach = 0;                // over the input's faces, centroid to corner
+  for (const Face& t : mesh.faces) {
+    const Vec3 c = (mesh.vertices[t[0]] + mesh.vertices[t[1]] + mesh.vertices[t[2]]) / 3.0;
+    for (int32_t v : t) max_face_reach = std::max(max_face_reach, (mesh.vertices[v] - c).norm());
+  }
+  Assembler oracle_assembly(index_cell);
   for (size_t step = 0; step < draw.order.size(); ++step) {
     const int32_t id = draw.order[step];
     const PatchInfo& patch = patches[id];
-    const Mesh earlier = o.oracle_boundary ? oracle_assembly.mesh() : patch_frame::extract_faces(mesh, earlier_faces);
-    const patch_frame::PatchFrame frame = patch_frame::prepare_patch_frame(earlier, mesh, patch.faces, boundary_options);
+    patch_frame::PatchFrame frame;
+    if (o.oracle_boundary) {
+      frame = patch_frame::prepare_patch_frame(oracle_assembly, mesh, patch.faces, boundary_options);
+    } else {
+      const auto nearby = [&](const BoundingBox& box) {
+        NearbyFaces n;
+        n.ids = earlier_index.faces_in(box);
+        std::vector<int32_t> input_faces(n.ids.size());
+        for (size_t i = 0; i < n.ids.size(); ++i) input_faces[i] = earlier_faces[n.ids[i]];
+        n.mesh = patch_frame::extract_faces(mesh, input_faces);
+        return n;
+      };
+      frame = patch_frame::prepare_patch_frame(nearby, max_face_reach, mesh, patch.faces, boundary_options);
+    }
 
     TrainingPatch tp;
     tp.patch_id = id;
@@ -123,7 +143,12 @@ Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const Training
           patch_frame::pack_points(global_samples, o.global_in_patch_frame ? frame.to_local : SimilarityTransform{});
     }
     draw.patches.push_back(std::move(tp));
-    earlier_faces.insert(earlier_faces.end(), patch.faces.begin(), patch.faces.end());
+    for (int32_t f : patch.faces) {
+      const Face& t = mesh.faces[f];
+      earlier_index.add(static_cast<int32_t>(earlier_faces.size()),
+                        (mesh.vertices[t[0]] + mesh.vertices[t[1]] + mesh.vertices[t[2]]) / 3.0);
+      earlier_faces.push_back(f);
+    }
   }
   draw.mesh = std::move(mesh);
   return draw;

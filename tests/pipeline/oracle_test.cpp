@@ -54,7 +54,6 @@ TEST(Oracle, GivesBackTheInputWithClosedSeams) {
       o.segment = segment;
       o.patch_faces = 400;
       o.seed = 11;
-      o.quiet = true;
       const std::string what = std::string(mc.name) + " --segment " + segment;
       auto report = run_meshmosaic(o);
       ASSERT_TRUE(report.ok()) << what << ": " << report.status().message();
@@ -103,7 +102,6 @@ TEST(Oracle, MetricsAgainstTheInputAreThoseOfACopy) {
     o.output_path = dir.file("out.obj");
     o.oracle = true;
     o.patch_faces = 400;
-    o.quiet = true;
     ASSERT_TRUE(run_meshmosaic(o).ok()) << mc.name;
     EvalOptions eval;
     eval.samples = 20000;
@@ -132,7 +130,6 @@ TEST(Oracle, ReportDumpColoursAndFaceBudget) {
   o.report_path = dir.file("report.json");
   o.dump_dir = dir.file("patches");
   o.color_patches = true;
-  o.quiet = true;
   auto report = run_meshmosaic(o);
   ASSERT_TRUE(report.ok()) << report.status().message();
   std::ifstream in(o.report_path);
@@ -147,7 +144,7 @@ TEST(Oracle, ReportDumpColoursAndFaceBudget) {
     faces += p["output_faces"].get<size_t>();
   }
   EXPECT_EQ(faces, j["output"]["faces"].get<size_t>());
-  for (const char* stage : {"load", "segment", "sample", "generate", "assemble", "write", "total"})
+  for (const char* stage : {"load", "segment", "order", "prepare", "generate", "assemble", "finish", "write", "total"})
     EXPECT_TRUE(j["seconds"].contains(stage)) << stage;
   // Later patches have boundary faces and a prompt longer than BOS.
   EXPECT_GT(j["patches"][1]["boundary_faces"].get<int>(), 0);
@@ -188,7 +185,6 @@ TEST(Oracle, SameSeedSameOutput) {
   o.oracle = true;
   o.segment = "random";
   o.patch_faces = 300;
-  o.quiet = true;
   o.output_path = dir.file("a.obj");
   ASSERT_TRUE(run_meshmosaic(o).ok());
   o.output_path = dir.file("b.obj");
@@ -203,7 +199,6 @@ TEST(Pipeline, BadOptionsFailBeforeAnyWork) {
     o.input_path = testing_util::data_path("boat.obj");
     o.output_path = dir.file("out.obj");
     o.oracle = true;
-    o.quiet = true;
     change(o);
     return run_meshmosaic(o);
   };
@@ -247,7 +242,6 @@ TEST(Pipeline, LabelsModeUsesTheGivenPatches) {
   o.input_path = testing_util::data_path("boat.obj");
   o.output_path = dir.file("out.obj");
   o.oracle = true;
-  o.quiet = true;
   o.segment = "labels:" + dir.file("labels.txt");
   auto report = run_meshmosaic(o);
   ASSERT_TRUE(report.ok()) << report.status().message();

@@ -47,7 +47,6 @@ Result<RunReport> oracle_run(const ReplayOptions& replay, int patch_faces, const
   o.patch_faces = patch_faces;
   o.max_patch_tokens = replay.max_patch_tokens;
   o.retries = 0;
-  o.quiet = true;
   return run_meshmosaic(o);
 }
 
@@ -169,7 +168,7 @@ TEST(Replay, StagesPartitionTheWallTime) {
   auto r = run_replay(o);
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_FALSE(std::filesystem::exists(dir.file("replay.ply")));  // no output asked for, none written
-  const double stages[] = {r->load_seconds,    r->segment_seconds, r->sample_seconds,         r->encoder_seconds,
+  const double stages[] = {r->load_seconds,    r->segment_seconds, r->prepare_seconds,        r->encoder_seconds,
                            r->prefill_seconds, r->decode_seconds,  r->oracle_seconds,         r->generate_other_seconds,
                            r->assemble_seconds, r->write_seconds,  r->other_seconds};
   double sum = 0;
@@ -268,7 +267,6 @@ TEST(Pipeline, RunsWithoutWritingWhenAsked) {
   RunOptions o;
   o.input_path = testing_util::data_path("boat.obj");
   o.oracle = true;
-  o.quiet = true;
   EXPECT_EQ(run_meshmosaic(o).status().code(), ErrorCode::usage);  // writing is the default: a path is needed
   o.write_output = false;
   auto r = run_meshmosaic(o);

@@ -205,7 +205,6 @@ void expect_matches_inference(const char* segment, SegmentMode mode, bool oracle
   o.patch_faces = 300;
   o.seed = 21;
   o.retries = 0;
-  o.quiet = true;
   auto report = run_meshmosaic(o, [&](const std::string&, const EngineOptions&) -> Result<std::unique_ptr<PatchGenerator>> {
     return std::unique_ptr<PatchGenerator>(std::make_unique<RecordingGenerator>(&log, &oracle_tokens));
   });

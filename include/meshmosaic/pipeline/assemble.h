@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "meshmosaic/mesh/mesh.h"
+#include "meshmosaic/mesh/preprocess.h"
 
 namespace mm {
 
@@ -29,7 +30,9 @@ struct AssembleReport {
 
 class Assembler {
  public:
-  Assembler();
+  // `index_cell_size`: cell of the spatial index over the assembled faces' centroids, in global
+  // units; about a patch's size keeps every boundary query local.
+  explicit Assembler(double index_cell_size = 0.1);
   ~Assembler();
   Assembler(const Assembler&) = delete;
   Assembler& operator=(const Assembler&) = delete;
@@ -44,6 +47,16 @@ class Assembler {
   // The assembled mesh, faces in insertion order; face_patch()[f] is the patch of face f.
   Mesh mesh() const;
   const std::vector<int32_t>& face_patch() const { return face_patch_; }
+
+  // Assembled faces of one patch, ascending (empty for a patch not added).
+  const std::vector<int32_t>& faces_of_patch(int32_t patch_id) const;
+  // Largest distance from an assembled face's centroid to one of its corners.
+  double max_face_reach() const;
+  // Assembled faces whose centroid lies in `box`, ascending; the cost follows the faces near it.
+  std::vector<int32_t> faces_with_centroid_in(const BoundingBox& box) const;
+  // Faces `face_ids` as their own mesh, vertices in order of first use, mapped by `t`: the same
+  // mesh as extracting them from mesh(), without building mesh().
+  Mesh extract_faces(const std::vector<int32_t>& face_ids, const SimilarityTransform* t = nullptr) const;
 
  private:
   struct Impl;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "meshmosaic/mesh/mesh.h"
@@ -17,8 +18,27 @@ struct BoundaryOptions {
 // Faces of `generated` within `margin` of the patch's input faces (`input` faces `patch_faces`),
 // nearest first (ties by face index), at most max_faces. A face's distance is the smallest
 // distance of its centroid and its three corners to the patch surface.
+// `distances`, when given, receives the distance of each chosen face.
 std::vector<int32_t> select_boundary_faces(const Mesh& generated, const Mesh& input,
                                            const std::vector<int32_t>& patch_faces,
-                                           const BoundaryOptions& options);
+                                           const BoundaryOptions& options, std::vector<double>* distances = nullptr);
+
+// The same selection over an index of generated faces: `nearby(box)` gives the faces whose
+// centroid lies in `box` (as a mesh, with each face's id), `max_face_reach` bounds the distance
+// from any generated face's centroid to its corners. Small boxes first: once the max_faces nearest
+// in a box are nearer than its border by more than max_face_reach, no face outside can beat
+// them, so the cost follows the faces near the patch, not the margin nor the whole mesh. The
+// result is that of the function above on all generated faces.
+struct NearbyFaces {
+  Mesh mesh;
+  std::vector<int32_t> ids;  // (mesh.faces.size()): the caller's name of each face
+};
+struct BoundarySelection {
+  NearbyFaces nearby;
+  std::vector<int32_t> chosen;  // indices into nearby, nearest first
+};
+BoundarySelection select_boundary_faces(const std::function<NearbyFaces(const BoundingBox&)>& nearby,
+                                        double max_face_reach, const Mesh& input,
+                                        const std::vector<int32_t>& patch_faces, const BoundaryOptions& options);
 
 }  // namespace mm

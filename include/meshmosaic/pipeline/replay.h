@@ -74,7 +74,7 @@ struct ReplayOptions {
   float temperature = RunOptions{}.temperature;   // of the discarded draws
   std::string output_path;  // the assembled mesh; empty: nothing is written
   std::string json_path;    // ReplayReport::to_json(), written atomically; empty: none
-  bool progress = false;    // a line per patch on stderr
+  ProgressCallback progress;  // run_meshmosaic's progress events
 };
 
 struct ReplayReport {
@@ -93,10 +93,10 @@ struct ReplayReport {
   int64_t peak_rss_bytes = 0;
 
   // The stages partition the wall time (total = the sum, `other_seconds` being what no stage
-  // covers): load (mesh + model), segment, sample (boundary, local frame, point clouds), encoder,
+  // covers): load (mesh + model), segment (and order), prepare (boundary, local frame, point clouds), encoder,
   // prefill, decode, oracle (the tokenizer standing in for the draws), generate_other (decoding
-  // tokens to faces and the rest of each patch's generate step), assemble, write, other.
-  double load_seconds = 0, model_load_seconds = 0 /* part of load */, segment_seconds = 0, sample_seconds = 0,
+  // tokens to faces and the rest of each patch's generate step), assemble (and finish), write, other.
+  double load_seconds = 0, model_load_seconds = 0 /* part of load */, segment_seconds = 0, prepare_seconds = 0,
          encoder_seconds = 0, prefill_seconds = 0, decode_seconds = 0, oracle_seconds = 0,
          generate_other_seconds = 0, assemble_seconds = 0, write_seconds = 0, other_seconds = 0, total_seconds = 0;
   int64_t prompt_tokens = 0, generated_tokens = 0, decode_steps = 0;

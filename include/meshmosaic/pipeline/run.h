@@ -18,6 +18,24 @@
 
 namespace mm {
 
+struct PatchReport;
+struct RunReport;
+
+// The stages of a run, in order; `patches` is the loop of prepare, generate and assemble.
+enum class RunStage { load, segment, order, patches, finish, write };
+const char* run_stage_name(RunStage stage);
+
+// What a progress callback is told: a stage ended (its seconds are in the report), or, with
+// stage == patches and `patch` set, one patch was assembled.
+struct RunProgress {
+  RunStage stage = RunStage::load;
+  double elapsed_seconds = 0;       // since the run began
+  size_t patches_total = 0;         // known from the order stage on
+  const PatchReport* patch = nullptr;
+  const RunReport* report = nullptr;  // everything so far
+};
+using ProgressCallback = std::function<void(const RunProgress&)>;
+
 struct RunOptions {
   std::string input_path;
   std::string output_path;        // may be empty when write_output is off
@@ -39,9 +57,8 @@ struct RunOptions {
   std::string report_path;        // JSON report, written atomically
   std::string dump_dir;           // per-patch meshes and the label file
   bool color_patches = false;     // PLY face colours per patch
-  bool quiet = false;
-  bool progress_tty = false;      // live progress line (stderr is a terminal)
   const std::atomic<bool>* interrupt = nullptr;  // set by the app's SIGINT handler
+  ProgressCallback progress;      // called after every stage and patch; the library prints nothing
 };
 
 struct PatchReport {
@@ -67,8 +84,11 @@ struct RunReport {
   size_t patches_total = 0, patches_generated = 0;
   bool stopped_at_max_faces = false;
   size_t boundary_edges = 0, non_manifold_edges = 0;
-  double load_seconds = 0, segment_seconds = 0, sample_seconds = 0, generate_seconds = 0,
-         assemble_seconds = 0, write_seconds = 0, total_seconds = 0;
+  size_t generated_tokens = 0;
+  // Seconds per stage: they sum to total_seconds but for the progress callbacks' own time.
+  // prepare: boundary, local frame, point clouds; finish: clean-up, orientation, edge counts.
+  double load_seconds = 0, segment_seconds = 0, order_seconds = 0, prepare_seconds = 0, generate_seconds = 0,
+         assemble_seconds = 0, finish_seconds = 0, write_seconds = 0, total_seconds = 0;
   nlohmann::json to_json() const;
 };
 

@@ -1,0 +1,39 @@
+// Progress of a pipeline run on stderr, as the apps show it: a live line on a terminal, one line
+// per patch otherwise. Header only, like the rest of apps/common.
+#pragma once
+
+#include <cstdio>
+#include <string>
+
+#include "meshmosaic/pipeline/run.h"
+
+namespace mm {
+
+inline ProgressCallback stderr_progress(std::string tool, bool terminal) {
+  return [tool = std::move(tool), terminal](const RunProgress& p) {
+    if (p.patch == nullptr) return;
+    const RunReport& r = *p.report;
+    const PatchReport& patch = *p.patch;
+    const size_t done = r.patches_generated, total = p.patches_total;
+    if (terminal) {
+      const double rate = r.generate_seconds > 0 ? r.generated_tokens / r.generate_seconds : 0.0;
+      const double left = done > 0 ? p.elapsed_seconds / done * (total - done) : 0.0;
+      std::fprintf(stderr, "\r%s: patch %zu/%zu  %zu faces  %.1f tok/s  %.0fs elapsed  ~%.0fs left   ", tool.c_str(), done,
+                   total, patch.output_faces, rate, p.elapsed_seconds, left);
+      if (done == total) std::fprintf(stderr, "\n");
+    } else {
+      std::fprintf(stderr, "%s: patch %zu/%zu (id %d): %zu input faces, %zu boundary faces, %zu tokens, %zu faces, %s, %.2fs\n",
+                   tool.c_str(), done, total, patch.id, patch.input_faces, patch.boundary_faces, patch.generated_tokens,
+                   patch.output_faces, patch.stop_reason.c_str(), patch.seconds);
+    }
+  };
+}
+
+// The line after a run that stopped early at --max-faces (nothing otherwise).
+inline void print_max_faces_stop(const std::string& tool, const RunReport& r, int64_t max_faces) {
+  if (!r.stopped_at_max_faces) return;
+  std::fprintf(stderr, "%s: stopped at --max-faces %lld after %zu of %zu patches\n", tool.c_str(),
+               static_cast<long long>(max_faces), r.patches_generated, r.patches_total);
+}
+
+}  // namespace mm
