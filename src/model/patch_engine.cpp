@@ -136,7 +136,7 @@ Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs
 
   out.stop = generation.stop;
   out.tokens = std::move(generation.tokens);
-  if (out.stop == GenerateStop::eos) out.tokens.pop_back();
+  if (out.stop == StopReason::eos) out.tokens.pop_back();
   return out;
 }
 

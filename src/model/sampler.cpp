@@ -73,14 +73,15 @@ int32_t Sampler::sample(std::span<const float> logits, std::span<const uint8_t> 
   return ids_.back();
 }
 
-const char* generate_stop_name(GenerateStop reason) {
+const char* stop_reason_name(StopReason reason) {
   switch (reason) {
-    case GenerateStop::eos: return "eos";
-    case GenerateStop::budget: return "budget";
-    case GenerateStop::no_token: return "no_token";
-    case GenerateStop::cancelled: return "cancelled";
+    case StopReason::eos: return "eos";
+    case StopReason::budget: return "budget";
+    case StopReason::no_token: return "no_token";
+    case StopReason::interrupted: return "interrupted";
+    case StopReason::decode_failure: return "decode_failure";
   }
-  return "?";
+  return "unknown";
 }
 
 Result<Generation> generate(Session& session, Sampler& sampler, std::span<const int32_t> prompt,
@@ -97,20 +98,20 @@ Result<Generation> generate(Session& session, Sampler& sampler, std::span<const 
     }
     const int32_t token = sampler.sample(logits, allowed);
     if (token < 0) {
-      gen.stop = GenerateStop::no_token;
+      gen.stop = StopReason::no_token;
       return gen;
     }
     gen.tokens.push_back(token);
     if (options.on_token && !options.on_token(token, static_cast<int64_t>(gen.tokens.size()))) {
-      gen.stop = GenerateStop::cancelled;
+      gen.stop = StopReason::interrupted;
       return gen;
     }
     if (token == config.vocab.eos) {
-      gen.stop = GenerateStop::eos;
+      gen.stop = StopReason::eos;
       return gen;
     }
     if (i + 1 >= options.max_new_tokens) {
-      gen.stop = GenerateStop::budget;
+      gen.stop = StopReason::budget;
       return gen;
     }
     MM_ASSIGN_OR_RETURN(logits, session.step(token));

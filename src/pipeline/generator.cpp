@@ -2,19 +2,22 @@
 
 #include <chrono>
 
+#include "meshmosaic/pipeline/segment.h"
 #include "meshmosaic/tokenizer/serializer.h"
 
 namespace mm {
 
-const char* stop_reason_name(StopReason reason) {
-  switch (reason) {
-    case StopReason::eos: return "eos";
-    case StopReason::budget: return "budget";
-    case StopReason::no_token: return "no_token";
-    case StopReason::decode_failure: return "decode_failure";
-    case StopReason::interrupted: return "interrupted";
+PatchInputs PatchRequest::inputs() const {
+  constexpr int64_t kColumns = 6;
+  PatchInputs in;
+  in.local_points = local_points.data();
+  in.n_local = static_cast<int64_t>(local_points.size()) / kColumns;
+  if (!global_points.empty()) {
+    in.global_points = global_points.data();
+    in.n_global = static_cast<int64_t>(global_points.size()) / kColumns;
   }
-  return "unknown";
+  in.boundary_tokens = boundary_tokens;
+  return in;
 }
 
 namespace {
@@ -27,21 +30,26 @@ class OracleGenerator final : public PatchGenerator {
     MM_ASSIGN_OR_RETURN(Tokenization tokenization, tokenize(*request.patch_local, TokenizeMode::in_frame));
     PatchResult result;
     result.tokens = std::move(tokenization.serialization.tokens);
-    result.prompt_tokens = static_cast<int>(request.boundary_tokens.size()) + 1;
-    if (request.max_tokens > 0 && result.tokens.size() > static_cast<size_t>(request.max_tokens)) {
-      result.tokens.resize(request.max_tokens);
+    result.stop = StopReason::eos;
+    result.prompt_tokens = static_cast<int64_t>(request.boundary_tokens.size()) + 1;
+    const int64_t budget = request.sampling.max_new_tokens;
+    if (budget > 0 && result.tokens.size() > static_cast<size_t>(budget)) {
+      result.tokens.resize(budget);
       result.stop = StopReason::budget;
     }
-    result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    result.decode_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return result;
   }
   int points_per_cloud() const override { return 0; }
   bool wants_global_points() const override { return false; }
   bool global_points_in_patch_frame() const override { return false; }
   bool decode_swaps_xz() const override { return false; }
-  int max_boundary_faces() const override { return 512; }
-  int patch_faces() const override { return 2000; }
+  int max_boundary_faces() const override { return stands_in_for_.extensions.max_boundary_faces; }
+  int patch_faces() const override { return patch_faces_for_window(stands_in_for_.decoder.window); }
   std::string description() const override { return "oracle (tokenizer self-test, no network)"; }
+
+ private:
+  const ModelConfig stands_in_for_ = *preset_config("deepmesh-0.5b");
 };
 
 }  // namespace

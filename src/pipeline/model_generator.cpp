@@ -11,39 +11,15 @@ namespace {
 
 constexpr int kPointColumns = 6;  // x y z nx ny nz, as the pipeline packs them
 
-StopReason to_stop_reason(GenerateStop stop) {
-  switch (stop) {
-    case GenerateStop::eos: return StopReason::eos;
-    case GenerateStop::budget: return StopReason::budget;
-    case GenerateStop::no_token: return StopReason::no_token;
-    case GenerateStop::cancelled: return StopReason::interrupted;
-  }
-  return StopReason::budget;
-}
-
 class ModelGenerator final : public PatchGenerator {
  public:
   ModelGenerator(std::string path, LoadedModel loaded, int threads, DType kv_dtype)
       : path_(std::move(path)), loaded_(std::move(loaded)), threads_(threads), kv_dtype_(kv_dtype) {}
 
   Result<PatchResult> generate(const PatchRequest& request) override {
-    const PatchInputs inputs = model_patch_inputs(model_config(), request);
-    PatchSampling sampling;
-    sampling.sampler.temperature = request.temperature;
-    sampling.sampler.seed = request.seed;
-    sampling.grammar = request.grammar;
-    sampling.max_new_tokens = request.max_tokens;
-    const std::atomic<bool>* interrupt = request.interrupt;
-    sampling.on_token = [interrupt](int32_t, int64_t) { return interrupt == nullptr || !interrupt->load(); };
-
-    auto output = generate_patch(loaded_.model, inputs, sampling, threads_, kv_dtype_);
+    auto output = generate_patch(loaded_.model, request.inputs(), request.sampling, threads_, kv_dtype_);
     if (!output.ok()) return Status(output.status().code(), path_ + ": " + output.status().message());
-    PatchResult result;
-    result.tokens = std::move(output->tokens);
-    result.stop = to_stop_reason(output->stop);
-    result.prompt_tokens = static_cast<int>(output->prompt_tokens);
-    result.seconds = output->encode_seconds + output->decode_seconds;
-    return result;
+    return output;
   }
 
   int points_per_cloud() const override { return model_config().encoder.n_points; }
@@ -65,18 +41,6 @@ class ModelGenerator final : public PatchGenerator {
 };
 
 }  // namespace
-
-PatchInputs model_patch_inputs(const ModelConfig& config, const PatchRequest& request) {
-  PatchInputs inputs;
-  inputs.local_points = request.local_points.data();
-  inputs.n_local = static_cast<int64_t>(request.local_points.size() / kPointColumns);
-  if (config.extensions.global_condition) {
-    inputs.global_points = request.global_points.data();
-    inputs.n_global = static_cast<int64_t>(request.global_points.size() / kPointColumns);
-  }
-  inputs.boundary_tokens = request.boundary_tokens;
-  return inputs;
-}
 
 Result<LoadedModel> load_pipeline_model(const std::string& model_path) {
   MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(model_path));

@@ -46,7 +46,7 @@ class ReplayGenerator final : public PatchGenerator {
 
     // The model's work on them, as generate_patch and the engine's generation loop do it.
     start = Clock::now();
-    const PatchInputs inputs = model_patch_inputs(config, request);
+    const PatchInputs inputs = request.inputs();
     MM_RETURN_IF_ERROR(with_path(check_boundary_tokens(config, inputs.boundary_tokens)));
     auto condition = build_patch_condition(model, inputs, threads_);
     MM_RETURN_IF_ERROR(with_path(condition.status()));
@@ -62,13 +62,11 @@ class ReplayGenerator final : public PatchGenerator {
     record.prefill_seconds = seconds_since(start);
 
     start = Clock::now();
-    SamplerOptions sampler_options;
-    sampler_options.temperature = request.temperature;
-    sampler_options.seed = request.seed;
-    Sampler sampler(sampler_options);
+    Sampler sampler(request.sampling.sampler);
+    const auto& on_token = request.sampling.on_token;
     for (size_t i = 0; i < tokens.size(); ++i) {
       static_cast<void>(sampler.sample(logits));  // drawn as in a real run; the oracle's token is fed
-      if (request.interrupt && request.interrupt->load()) {
+      if (on_token && !on_token(tokens[i], static_cast<int64_t>(i + 1))) {
         result.stop = StopReason::interrupted;
         return result;
       }
@@ -85,8 +83,9 @@ class ReplayGenerator final : public PatchGenerator {
     record.generated_tokens = static_cast<int64_t>(tokens.size());
     record.decode_steps = session->n_tokens() - record.prompt_tokens;
     log_->patches.push_back(record);
-    result.prompt_tokens = static_cast<int>(prompt.size());
-    result.seconds = record.encoder_seconds + record.prefill_seconds + record.decode_seconds;
+    result.prompt_tokens = static_cast<int64_t>(prompt.size());
+    result.encode_seconds = record.encoder_seconds;
+    result.decode_seconds = record.prefill_seconds + record.decode_seconds;
     return result;
   }
 

@@ -204,10 +204,11 @@ Result<PreparedPatch> prepare_patch(const PatchContext& c, const Assembler& asse
   p.frame = patch_frame::prepare_patch_frame(assembler, c.shape.mesh, patch.faces, c.boundary);
   p.displacement = patch_frame::glue_displacement(p.frame);
   PatchRequest& request = p.request;
-  request.temperature = c.options.temperature;
-  request.grammar = c.options.grammar;
-  request.max_tokens = c.options.max_patch_tokens;
-  request.interrupt = c.options.interrupt;
+  request.sampling.sampler.temperature = c.options.temperature;
+  request.sampling.grammar = c.options.grammar;
+  request.sampling.max_new_tokens = c.options.max_patch_tokens;
+  if (const std::atomic<bool>* interrupt = c.options.interrupt)
+    request.sampling.on_token = [interrupt](int32_t, int64_t) { return !interrupt->load(); };
   request.boundary_tokens = p.frame.boundary_tokens;
   if (const int n_points = c.generator.points_per_cloud(); n_points > 0) {
     MM_ASSIGN_OR_RETURN(const SurfaceSamples local, sample_surface(c.shape.mesh, n_points,
@@ -235,7 +236,7 @@ Result<GeneratedPatch> generate_patch_mesh(PatchGenerator& generator, PreparedPa
   PostprocessedMesh decoded;
   for (int attempt = 0; attempt <= o.retries; ++attempt) {
     g.attempts = attempt + 1;
-    p.request.seed = derive_seed(o.seed, seed_sampling, id, attempt);
+    p.request.sampling.sampler.seed = derive_seed(o.seed, seed_sampling, id, attempt);
     MM_ASSIGN_OR_RETURN(g.result, generator.generate(p.request));
     if (g.result.stop == StopReason::interrupted) return Status(ErrorCode::interrupted, "interrupted");
     decoded = patch_frame::decode_patch_tokens(g.result.tokens, g.result.stop == StopReason::eos,
@@ -276,10 +277,10 @@ PatchReport describe_patch(int32_t id, const PatchInfo& patch, const PreparedPat
   pr.input_faces = patch.faces.size();
   pr.boundary_faces = p.frame.boundary.size();
   pr.attempts = g.attempts;
-  pr.seconds = g.result.seconds;
-  pr.prompt_tokens = g.result.prompt_tokens;
+  pr.seconds = g.result.seconds();
+  pr.prompt_tokens = static_cast<int>(g.result.prompt_tokens);
   pr.generated_tokens = g.result.tokens.size();
-  pr.tokens_per_second = g.result.seconds > 0 ? g.result.tokens.size() / g.result.seconds : 0.0;
+  pr.tokens_per_second = pr.seconds > 0 ? pr.generated_tokens / pr.seconds : 0.0;
   pr.stop_reason = stop_reason_name(g.result.stop);
   for (int a = 0; a < 3; ++a) pr.displacement[a] = p.displacement[a] / shape.to_shape.scale;
   return pr;

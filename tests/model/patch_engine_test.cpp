@@ -158,7 +158,7 @@ TEST(PatchEngine, FlagsOffIsTheDeepMeshPath) {
   const std::vector<int32_t> bos = {t->config.vocab.bos};
   auto gen = generate(*session, sampler, bos, opt);
   ASSERT_TRUE(gen.ok());
-  if (gen->stop == GenerateStop::eos) gen->tokens.pop_back();
+  if (gen->stop == StopReason::eos) gen->tokens.pop_back();
   EXPECT_EQ(out->tokens, gen->tokens);
   EXPECT_EQ(out->stop, gen->stop);
   EXPECT_EQ(out->prompt_tokens, 1);
@@ -324,7 +324,7 @@ TEST(PatchEngine, GeneratesAfterTheBoundaryPrefix) {
   opt.max_new_tokens = 80;
   auto gen = generate(*session, sampler, prompt, opt);
   ASSERT_TRUE(gen.ok());
-  if (gen->stop == GenerateStop::eos) gen->tokens.pop_back();
+  if (gen->stop == StopReason::eos) gen->tokens.pop_back();
   EXPECT_EQ(out->tokens, gen->tokens);
 }
 

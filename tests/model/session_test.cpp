@@ -367,7 +367,7 @@ TEST(Generate, StopsAtEosBudgetOrEmptyMaskAndIsThreadIndependent) {
     };
     auto gen = generate(*session, sampler, prompt, opt);
     ASSERT_TRUE(gen.ok()) << gen.status().message();
-    EXPECT_EQ(gen->stop, GenerateStop::budget);
+    EXPECT_EQ(gen->stop, StopReason::budget);
     ASSERT_EQ(gen->tokens.size(), 120u);
     for (int32_t tok : gen->tokens) EXPECT_NE(tok, eos);
     runs.push_back(gen->tokens);
@@ -384,21 +384,21 @@ TEST(Generate, StopsAtEosBudgetOrEmptyMaskAndIsThreadIndependent) {
   };
   auto gen = generate(*session, sampler, prompt, only_eos);
   ASSERT_TRUE(gen.ok());
-  EXPECT_EQ(gen->stop, GenerateStop::eos);
+  EXPECT_EQ(gen->stop, StopReason::eos);
   EXPECT_EQ(gen->tokens, std::vector<int32_t>{eos});
 
   GenerateOptions nothing;
   nothing.filter = [](std::span<const int32_t>, std::span<uint8_t> allowed) { std::fill(allowed.begin(), allowed.end(), 0); };
   gen = generate(*session, sampler, prompt, nothing);
   ASSERT_TRUE(gen.ok());
-  EXPECT_EQ(gen->stop, GenerateStop::no_token);
+  EXPECT_EQ(gen->stop, StopReason::no_token);
   EXPECT_TRUE(gen->tokens.empty());
 
   GenerateOptions cancel;
   cancel.on_token = [](int32_t, int64_t n) { return n < 5; };
   gen = generate(*session, sampler, prompt, cancel);
   ASSERT_TRUE(gen.ok());
-  EXPECT_EQ(gen->stop, GenerateStop::cancelled);
+  EXPECT_EQ(gen->stop, StopReason::interrupted);
   EXPECT_EQ(gen->tokens.size(), 5u);
 }
 

@@ -175,6 +175,7 @@ class RecordingGenerator final : public PatchGenerator {
     log_->back().patch_local = nullptr;  // it lives only during the call
     PatchResult r;
     r.tokens = std::move(t.serialization.tokens);
+    r.stop = StopReason::eos;
     oracle_tokens_->push_back(r.tokens);
     return r;
   }

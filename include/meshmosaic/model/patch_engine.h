@@ -38,11 +38,12 @@ struct PatchSampling {
 
 struct PatchOutput {
   std::vector<int32_t> tokens;  // generated tokens: no prompt, no BOS, no EOS
-  GenerateStop stop = GenerateStop::budget;
+  StopReason stop = StopReason::budget;
   int64_t prompt_tokens = 0;       // boundary prefix (if on) + BOS
   int64_t boundary_tokens_cut = 0; // boundary tokens left out of the prefix to fit the window
   double encode_seconds = 0.0;  // condition: encoder(s), projections, GRU
   double decode_seconds = 0.0;  // prefill + sampling loop
+  double seconds() const { return encode_seconds + decode_seconds; }
 };
 
 // Most tokens a boundary of max_boundary_faces faces can serialise to: 9 per face (a face that

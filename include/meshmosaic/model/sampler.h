@@ -46,13 +46,15 @@ class Sampler {
 // "what may follow" function plugs in here; no filter reproduces DeepMesh.
 using TokenFilter = std::function<void(std::span<const int32_t> sequence, std::span<uint8_t> allowed)>;
 
-enum class GenerateStop {
-  eos,        // the sampler drew EOS (included in the tokens)
-  budget,     // max_new_tokens reached
-  no_token,   // the filter allowed no token
-  cancelled,  // on_token returned false
+// Why a generation ended: one list from the sampling loop up to the pipeline's report.
+enum class StopReason {
+  eos,             // the sampler drew EOS
+  budget,          // max_new_tokens reached
+  no_token,        // the filter allowed no token
+  interrupted,     // on_token returned false
+  decode_failure,  // set by the pipeline: the tokens decode to no face
 };
-const char* generate_stop_name(GenerateStop reason);
+const char* stop_reason_name(StopReason reason);
 
 struct GenerateOptions {
   int64_t max_new_tokens = 90000;  // token budget after the prompt
@@ -63,7 +65,7 @@ struct GenerateOptions {
 
 struct Generation {
   std::vector<int32_t> tokens;  // generated tokens (EOS included when drawn), prompt excluded
-  GenerateStop stop = GenerateStop::budget;
+  StopReason stop = StopReason::budget;
 };
 
 // begin(prompt), then sample / step until EOS, the budget, no allowed token or cancellation.

@@ -3,7 +3,6 @@
 // tokenizer's tokens of the patch's own input faces and so exercises every stage but the network.
 #pragma once
 
-#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -11,32 +10,24 @@
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/mesh/mesh.h"
+#include "meshmosaic/model/patch_engine.h"
 #include "meshmosaic/tokenizer/vocab.h"
 
 namespace mm {
 
-// no_token: the grammar mask left no token to draw.
-enum class StopReason { eos, budget, no_token, decode_failure, interrupted };
-const char* stop_reason_name(StopReason reason);
-
+// One request from the pipeline to the engine, and its result: the engine's own types
+// (PatchInputs, PatchSampling, PatchOutput, StopReason), so nothing is translated on the way.
 struct PatchRequest {
   std::vector<float> local_points;   // (n_points, 6): x y z nx ny nz in the model's point frame
   std::vector<float> global_points;  // (n_points, 6), or empty
   std::vector<Token> boundary_tokens;
+  PatchSampling sampling;            // seed, temperature, grammar, budget, interrupt hook
   const Mesh* patch_local = nullptr;  // the patch's input faces in the local frame (oracle only)
-  uint64_t seed = 0;
-  float temperature = 0.5f;
-  bool grammar = false;               // mask tokens the detokenizer cannot use
-  int max_tokens = 0;                 // generated-token budget (EOS excluded)
-  const std::atomic<bool>* interrupt = nullptr;  // checked between tokens
-};
 
-struct PatchResult {
-  std::vector<Token> tokens;  // generated tokens only: no prompt, no BOS, no EOS
-  StopReason stop = StopReason::eos;
-  int prompt_tokens = 0;
-  double seconds = 0.0;       // wall time of this call (encoder + prefill + decoding)
+  // The engine's view of the clouds and boundary; points into this request.
+  PatchInputs inputs() const;
 };
+using PatchResult = PatchOutput;  // tokens without prompt, BOS or EOS; stop; prompt size; seconds
 
 class PatchGenerator {
  public:
@@ -54,7 +45,7 @@ class PatchGenerator {
 };
 
 // Returns the tokenizer's tokens of request.patch_local (A.5 in the given frame), cut to the
-// budget. Needs no model.
+// budget. Needs no model; its limits are those of the model it stands in for (DeepMesh).
 std::unique_ptr<PatchGenerator> make_oracle_generator();
 
 }  // namespace mm

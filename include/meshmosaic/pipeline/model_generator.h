@@ -16,10 +16,6 @@ GeneratorFactory model_generator_factory();
 // provides (point clouds with normals). Errors name the file.
 Result<LoadedModel> load_pipeline_model(const std::string& model_path);
 
-// The engine's view of a request: its point clouds (the global one only when the config's
-// global_condition is on) and boundary tokens. Points into `request`, which must outlive it.
-PatchInputs model_patch_inputs(const ModelConfig& config, const PatchRequest& request);
-
 // "model PATH (N parameters, extensions: …)": the generator description of a model run.
 std::string model_description(const std::string& model_path, const ModelConfig& config);
 
