@@ -1,16 +1,14 @@
 #include "meshmosaic/mesh/io.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <unordered_map>
 
 #include "io_common.h"
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/core/random.h"
 
 namespace mm {
@@ -132,15 +130,8 @@ Result<Mesh> read_mesh(const std::string& path, const ReadOptions& options) {
 }
 
 Status check_output_path(const std::string& path) {
-  MM_ASSIGN_OR_RETURN(const MeshFormat format, mesh_format_from_path(path));
-  (void)format;
-  fs::path dir = fs::path(path).parent_path();
-  if (dir.empty()) dir = ".";
-  std::error_code ec;
-  if (!fs::is_directory(dir, ec)) return input_error(path + ": output directory does not exist");
-  if (::access(dir.c_str(), W_OK) != 0) return input_error(path + ": output directory is not writable");
-  if (fs::is_directory(path, ec)) return input_error(path + ": is a directory");
-  return {};
+  MM_RETURN_IF_ERROR(mesh_format_from_path(path).status());
+  return check_output_file(path);
 }
 
 Status write_mesh(const std::string& path, const Mesh& mesh, const WriteOptions& options) {
@@ -161,22 +152,7 @@ Status write_mesh(const std::string& path, const Mesh& mesh, const WriteOptions&
   } catch (const std::bad_alloc&) {
     return internal_error(path + ": out of memory while encoding the mesh");
   }
-  // Write beside the target and rename, so no reader ever sees a partial file.
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  std::FILE* file = std::fopen(tmp.c_str(), "wb");
-  if (!file) return internal_error(path + ": cannot create: " + std::strerror(errno));
-  const bool wrote = std::fwrite(bytes.data(), 1, bytes.size(), file) == bytes.size();
-  const bool closed = std::fclose(file) == 0;
-  if (!wrote || !closed) {
-    std::remove(tmp.c_str());
-    return internal_error(path + ": write failed (disk full?)");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string reason = std::strerror(errno);
-    std::remove(tmp.c_str());
-    return internal_error(path + ": cannot rename temporary file: " + reason);
-  }
-  return {};
+  return write_file_atomically(path, bytes);
 }
 
 }  // namespace mm

@@ -1,13 +1,11 @@
 #include "meshmosaic/model/probe.h"
 
-#include <unistd.h>
-
 #include <charconv>
 #include <cmath>
-#include <cstdio>
 #include <fstream>
 #include <sstream>
 
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/model/encoder.h"
 #include "meshmosaic/model/loader.h"
 #include "meshmosaic/model/patch_engine.h"
@@ -21,45 +19,8 @@ namespace {
 constexpr int64_t kMaxPoints = int64_t(1) << 24;
 constexpr int64_t kMaxPointFileBytes = int64_t(4) << 30;
 
-// A raw f32 output written to "<path>.tmp.<pid>" and renamed by commit(); removed otherwise.
-class F32Output {
- public:
-  F32Output() = default;
-  F32Output(const F32Output&) = delete;
-  F32Output& operator=(const F32Output&) = delete;
-  ~F32Output() {
-    if (file_) std::fclose(file_);
-    if (!tmp_.empty() && !committed_) std::remove(tmp_.c_str());
-  }
-
-  Status open(const std::string& path) {
-    path_ = path;
-    tmp_ = path + ".tmp." + std::to_string(::getpid());
-    file_ = std::fopen(tmp_.c_str(), "wb");
-    if (!file_) {
-      tmp_.clear();
-      return input_error(path + ": cannot create the output file");
-    }
-    return {};
-  }
-  bool is_open() const { return file_ != nullptr; }
-  Status write(const float* data, size_t n) {
-    if (std::fwrite(data, sizeof(float), n, file_) != n) return internal_error(path_ + ": write failed");
-    return {};
-  }
-  Status commit() {
-    const bool ok = std::fclose(file_) == 0;
-    file_ = nullptr;
-    if (!ok || std::rename(tmp_.c_str(), path_.c_str()) != 0) return internal_error(path_ + ": write failed");
-    committed_ = true;
-    return {};
-  }
-
- private:
-  std::string path_, tmp_;
-  std::FILE* file_ = nullptr;
-  bool committed_ = false;
-};
+// A raw f32 output.
+Status write_f32(AtomicFile& out, const float* data, size_t n) { return out.write(data, n * sizeof(float)); }
 
 static_assert(sizeof(float) == 4, "float32 outputs");
 
@@ -152,15 +113,20 @@ Status run_probe(const ProbeOptions& o) {
   std::vector<Token> prompt = build_patch_prompt(config, boundary);
   prompt.back() = tokens[0];
 
-  F32Output logits_out, cond_out, latents_out;
-  MM_RETURN_IF_ERROR(logits_out.open(o.logits_path));
-  if (!o.cond_path.empty()) MM_RETURN_IF_ERROR(cond_out.open(o.cond_path));
-  if (!o.latents_path.empty()) MM_RETURN_IF_ERROR(latents_out.open(o.latents_path));
+  // Opened before the network runs, so a bad output path fails early.
+  MM_ASSIGN_OR_RETURN(AtomicFile logits_out, AtomicFile::open(o.logits_path));
+  AtomicFile cond_out, latents_out;
+  if (!o.cond_path.empty()) {
+    MM_ASSIGN_OR_RETURN(cond_out, AtomicFile::open(o.cond_path));
+  }
+  if (!o.latents_path.empty()) {
+    MM_ASSIGN_OR_RETURN(latents_out, AtomicFile::open(o.latents_path));
+  }
 
   const int64_t n_points = int64_t(points.size()) / n_columns;
   if (latents_out.is_open()) {
     MM_ASSIGN_OR_RETURN(std::vector<float> latents, encode_points(model, points.data(), n_points, o.n_threads));
-    MM_RETURN_IF_ERROR(latents_out.write(latents.data(), latents.size()));
+    MM_RETURN_IF_ERROR(write_f32(latents_out, latents.data(), latents.size()));
   }
   PatchInputs inputs;
   inputs.local_points = points.data();
@@ -171,14 +137,14 @@ Status run_probe(const ProbeOptions& o) {
   }
   inputs.boundary_tokens = boundary;
   MM_ASSIGN_OR_RETURN(const Condition cond, build_patch_condition(model, inputs, o.n_threads));
-  if (cond_out.is_open()) MM_RETURN_IF_ERROR(cond_out.write(cond.data.data(), cond.data.size()));
+  if (cond_out.is_open()) MM_RETURN_IF_ERROR(write_f32(cond_out, cond.data.data(), cond.data.size()));
 
   MM_ASSIGN_OR_RETURN(Session session, Session::create(model, cond, o.n_threads));
   MM_ASSIGN_OR_RETURN(std::span<const float> logits, session.begin(prompt));
-  MM_RETURN_IF_ERROR(logits_out.write(logits.data(), logits.size()));
+  MM_RETURN_IF_ERROR(write_f32(logits_out, logits.data(), logits.size()));
   for (size_t i = 1; i < tokens.size(); ++i) {
     MM_ASSIGN_OR_RETURN(logits, session.step(tokens[i]));
-    MM_RETURN_IF_ERROR(logits_out.write(logits.data(), logits.size()));
+    MM_RETURN_IF_ERROR(write_f32(logits_out, logits.data(), logits.size()));
   }
   MM_RETURN_IF_ERROR(logits_out.commit());
   if (cond_out.is_open()) MM_RETURN_IF_ERROR(cond_out.commit());

@@ -11,13 +11,13 @@
 
 #include <nlohmann/json.hpp>
 
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/patch_engine.h"
 #include "meshmosaic/model/sampler.h"
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/pipeline/model_generator.h"
 #include "meshmosaic/pipeline/segment.h"
-#include "text_file.h"
 
 namespace mm {
 namespace {
@@ -247,7 +247,7 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   r.write_seconds = run_report.write_seconds;
   r.other_seconds = r.total_seconds - (run_report.load_seconds + run_report.segment_seconds + run_report.sample_seconds +
                                        run_report.generate_seconds + run_report.assemble_seconds + run_report.write_seconds);
-  if (!o.json_path.empty()) MM_RETURN_IF_ERROR(write_text_atomically(o.json_path, r.to_json() + "\n"));
+  if (!o.json_path.empty()) MM_RETURN_IF_ERROR(write_file_atomically(o.json_path, r.to_json() + "\n"));
   return r;
 }
 

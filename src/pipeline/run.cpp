@@ -20,7 +20,7 @@
 #include "meshmosaic/tokenizer/quantize.h"
 #include "meshmosaic/tokenizer/serializer.h"
 #include "patch_frame.h"
-#include "text_file.h"
+#include "meshmosaic/core/atomic_file.h"
 
 namespace mm {
 
@@ -220,7 +220,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     if (ec) return input_error(o.dump_dir + ": cannot create the dump directory: " + ec.message());
     std::string labels_text;
     for (int32_t l : segmentation.labels) labels_text += std::to_string(l) + "\n";
-    MM_RETURN_IF_ERROR(write_text_atomically(o.dump_dir + "/labels.txt", labels_text));
+    MM_RETURN_IF_ERROR(write_file_atomically(o.dump_dir + "/labels.txt", labels_text));
   }
 
   // ---- global point cloud (whole shape, shape frame) ----
@@ -353,7 +353,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     report.write_seconds = seconds_since(stage);
   }
   report.total_seconds = seconds_since(start);
-  if (!o.report_path.empty()) MM_RETURN_IF_ERROR(write_text_atomically(o.report_path, report.to_json().dump(2) + "\n"));
+  if (!o.report_path.empty()) MM_RETURN_IF_ERROR(write_file_atomically(o.report_path, report.to_json().dump(2) + "\n"));
   return report;
 }
 

@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <bit>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
-#include <fstream>
 
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/pipeline/order.h"
@@ -31,30 +33,32 @@ Status validate(const TrainingOptions& o) {
   return {};
 }
 
-// Little-endian writer that tracks the size and refuses to pass the file bound.
+// Little-endian writer that tracks the size (for the file bound) and keeps the first error.
 static_assert(std::endian::native == std::endian::little, "the training file is written little-endian");
 class Writer {
  public:
-  explicit Writer(std::ofstream& out) : out_(out) {}
+  explicit Writer(AtomicFile& out) : out_(out) {}
   template <class T>
   void put(const T& v) { bytes(&v, sizeof(T)); }
   template <class T>
   void put_array(const std::vector<T>& v) { bytes(v.data(), v.size() * sizeof(T)); }
   void bytes(const void* p, size_t n) {
-    out_.write(static_cast<const char*>(p), static_cast<std::streamsize>(n));
+    if (status_.ok()) status_ = out_.write(p, n);
     size_ += n;
   }
   uint64_t size() const { return size_; }
+  const Status& status() const { return status_; }
 
  private:
-  std::ofstream& out_;
+  AtomicFile& out_;
   uint64_t size_ = 0;
+  Status status_;
 };
 
 constexpr char kMagic[8] = {'M', 'M', 'T', 'R', 'A', 'I', 'N', '\0'};
 constexpr uint32_t kVersion = 1;
 constexpr uint32_t kPointFeats = 6;
-constexpr std::streamoff kSampleCountOffset = 24;
+constexpr long kSampleCountOffset = 24;
 
 }  // namespace
 
@@ -137,12 +141,7 @@ Result<TrainsetSummary> write_trainset(const TrainsetOptions& o) {
     return usage_error("--draws must be in [1, " + std::to_string(kMaxTrainsetDraws) + "]");
   if (o.out.empty()) return usage_error("--out FILE is required");
   MM_RETURN_IF_ERROR(validate(o.training));
-  {
-    std::error_code ec;
-    std::filesystem::path dir = std::filesystem::path(o.out).parent_path();
-    if (dir.empty()) dir = ".";
-    if (!std::filesystem::is_directory(dir, ec)) return input_error(o.out + ": output directory does not exist");
-  }
+  MM_RETURN_IF_ERROR(check_output_file(o.out));
 
   std::vector<Mesh> meshes;
   for (const std::string& path : o.inputs) {
@@ -150,14 +149,7 @@ Result<TrainsetSummary> write_trainset(const TrainsetOptions& o) {
     meshes.push_back(std::move(m));
   }
 
-  const std::string tmp = o.out + ".tmp";
-  std::ofstream file(tmp, std::ios::binary | std::ios::trunc);
-  if (!file) return internal_error(o.out + ": cannot open for writing");
-  auto fail = [&](Status s) {
-    file.close();
-    std::remove(tmp.c_str());
-    return s;
-  };
+  MM_ASSIGN_OR_RETURN(AtomicFile file, AtomicFile::open(o.out));
   Writer w(file);
   TrainsetSummary summary;
   w.bytes(kMagic, sizeof(kMagic));
@@ -175,12 +167,12 @@ Result<TrainsetSummary> write_trainset(const TrainsetOptions& o) {
     for (int d = 0; d < o.draws; ++d) {
       const uint64_t seed = mix64(mix64(o.seed ^ 0x747261696e736574ULL) ^ ((static_cast<uint64_t>(i) << 32) | static_cast<uint32_t>(d)));
       auto draw = make_training_draw(meshes[i], seed, o.training);
-      if (!draw.ok()) return fail(Status(draw.status().code(), o.inputs[i] + ": " + draw.status().message()));
+      if (!draw.ok()) return Status(draw.status().code(), o.inputs[i] + ": " + draw.status().message());
       for (const TrainingPatch& p : draw->patches) {
         const uint64_t sample_bytes = 10 * 4 + 4 * 8 + 4 * (p.boundary_tokens.size() + p.target_tokens.size()) +
                                       4 * (p.local_points.size() + p.global_points.size());
         if (w.size() + sample_bytes > kMaxTrainsetBytes)
-          return fail(usage_error(o.out + ": the training file would exceed 16 GiB; use fewer draws or points"));
+          return usage_error(o.out + ": the training file would exceed 16 GiB; use fewer draws or points");
         w.put(static_cast<uint32_t>(i));
         w.put(static_cast<uint32_t>(d));
         w.put(static_cast<uint32_t>(p.patch_id));
@@ -200,13 +192,15 @@ Result<TrainsetSummary> write_trainset(const TrainsetOptions& o) {
         ++summary.samples;
         summary.tokens += p.target_tokens.size();
       }
+      MM_RETURN_IF_ERROR(w.status());  // a full disk stops the run here, not after every draw
     }
   }
-  file.seekp(kSampleCountOffset);
-  file.write(reinterpret_cast<const char*>(&summary.samples), sizeof(summary.samples));
-  file.close();
-  if (!file) return fail(internal_error(o.out + ": write failed"));
-  if (std::rename(tmp.c_str(), o.out.c_str()) != 0) return fail(internal_error(o.out + ": cannot rename temporary file"));
+  MM_RETURN_IF_ERROR(w.status());
+  if (std::fseek(file.stream(), kSampleCountOffset, SEEK_SET) != 0) {
+    return internal_error(o.out + ": cannot seek: " + std::strerror(errno));
+  }
+  MM_RETURN_IF_ERROR(file.write(&summary.samples, sizeof(summary.samples)));
+  MM_RETURN_IF_ERROR(file.commit());
   summary.bytes = w.size();
   return summary;
 }

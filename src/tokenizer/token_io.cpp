@@ -2,14 +2,13 @@
 
 #include <charconv>
 #include <cstdint>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <sstream>
 #include <system_error>
 
-#include <unistd.h>
+#include "meshmosaic/core/atomic_file.h"
 
 namespace mm {
 namespace {
@@ -87,41 +86,8 @@ std::string format_tokens(std::span<const Token> tokens) {
   return s;
 }
 
-Status check_token_output_path(const std::string& path) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  if (path.empty()) return input_error("empty output path");
-  const fs::path target(path);
-  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  if (!fs::is_directory(dir, ec)) return input_error(path + ": output directory does not exist");
-  if (fs::is_directory(target, ec)) return input_error(path + ": is a directory");
-  if (::access(dir.c_str(), W_OK) != 0) return input_error(path + ": output directory is not writable");
-  return Status::ok_status();
-}
-
 Status write_tokens(const std::string& path, std::span<const Token> tokens) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  MM_RETURN_IF_ERROR(check_token_output_path(path));
-  const fs::path target(path);
-  const std::string tmp = path + ".tmp-" + std::to_string(static_cast<unsigned long>(::getpid()));
-  const std::string text = format_tokens(tokens);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return input_error(path + ": cannot write (permission denied?)");
-    out.write(text.data(), static_cast<std::streamsize>(text.size()));
-    out.close();
-    if (!out) {
-      fs::remove(tmp, ec);
-      return internal_error(path + ": write failed");
-    }
-  }
-  fs::rename(tmp, target, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    return internal_error(path + ": cannot move the written file into place");
-  }
-  return Status::ok_status();
+  return write_file_atomically(path, format_tokens(tokens));
 }
 
 }  // namespace mm

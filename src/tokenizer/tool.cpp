@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/tokenizer/detokenizer.h"
 #include "meshmosaic/tokenizer/serializer.h"
@@ -13,7 +14,7 @@ namespace {
 Result<std::string> run_encode(const TokenizeToolOptions& o) {
   if (!o.out.empty()) {
     // Fail before any work when the output cannot be written.
-    MM_RETURN_IF_ERROR(check_token_output_path(o.out));
+    MM_RETURN_IF_ERROR(check_output_file(o.out));
   }
   MM_ASSIGN_OR_RETURN(const Mesh mesh, read_mesh(o.input));
   auto tok = tokenize(mesh, o.no_preprocess ? TokenizeMode::raw : TokenizeMode::deepmesh);

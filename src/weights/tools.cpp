@@ -1,11 +1,10 @@
 #include "meshmosaic/weights/tools.h"
 
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <nlohmann/json.hpp>
 
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/weights/writer.h"
 
 namespace mm {
@@ -153,25 +152,14 @@ std::optional<DType> file_dtype(const Weights& w) {
 }
 
 Status dump_weights_f32(const Weights& w, const std::string& path) {
-  const std::string tmp = path + ".tmp";
-  std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (f == nullptr) return internal_error(path + ": cannot create: " + std::strerror(errno));
+  MM_ASSIGN_OR_RETURN(AtomicFile out, AtomicFile::open(path));
   std::vector<float> values;
-  bool ok = true;
   for (const TensorView& t : w.tensors()) {
     values.resize(static_cast<size_t>(t.numel()));
     dtype_to_f32(t.dtype, t.data, t.numel(), values.data());
-    if (!values.empty() && std::fwrite(values.data(), sizeof(float), values.size(), f) != values.size()) {
-      ok = false;
-      break;
-    }
+    MM_RETURN_IF_ERROR(out.write(values.data(), values.size() * sizeof(float)));
   }
-  ok = (std::fclose(f) == 0) && ok;
-  if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return internal_error(path + ": write failed");
-  }
-  return {};
+  return out.commit();
 }
 
 std::vector<TensorValueStats> scan_weight_values(const Weights& w) {

@@ -2,12 +2,11 @@
 
 #include <omp.h>
 
-#include <cerrno>
 #include <cmath>
-#include <cstdio>
 #include <cstring>
 #include <nlohmann/json.hpp>
 
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/weights/weights.h"
 
@@ -39,33 +38,19 @@ uint64_t name_hash(const std::string& s) {
 // ---- MmwWriter ---------------------------------------------------------------------------------
 
 struct MmwWriter::Impl {
-  std::string path;
-  std::string tmp_path;
-  std::FILE* file = nullptr;
+  AtomicFile file;  // closed once finished or failed
   std::vector<TensorRecord> tensors;
   std::vector<uint64_t> sizes;
   uint32_t alignment = 64;
   size_t next = 0;
   uint64_t written = 0;  // bytes of the data section written so far
-  bool failed = false;
-  bool done = false;
 
-  ~Impl() {
-    if (file != nullptr) std::fclose(file);
-    if (!done && !tmp_path.empty()) std::remove(tmp_path.c_str());
-  }
-  Status write_bytes(const void* p, uint64_t n) {
-    if (n != 0 && std::fwrite(p, 1, static_cast<size_t>(n), file) != n) {
-      failed = true;
-      return internal_error(path + ": write failed: " + std::strerror(errno));
-    }
-    return {};
-  }
+  const std::string& path() const { return file.path(); }
   Status pad_to(uint64_t target) {
     static const unsigned char zeros[4096] = {};
     while (written < target) {
       const uint64_t n = std::min<uint64_t>(sizeof(zeros), target - written);
-      MM_RETURN_IF_ERROR(write_bytes(zeros, n));
+      MM_RETURN_IF_ERROR(file.write(zeros, n));
       written += n;
     }
     return {};
@@ -89,7 +74,6 @@ Result<MmwWriter> MmwWriter::create(const std::string& path, const ModelConfig& 
   if (provenance.is_discarded() || !provenance.is_object()) return internal_error(path + ": provenance is not a JSON object");
 
   auto impl = std::make_unique<Impl>();
-  impl->path = path;
   impl->alignment = alignment;
   json index = json::array();
   uint64_t offset = 0;
@@ -126,31 +110,27 @@ Result<MmwWriter> MmwWriter::create(const std::string& path, const ModelConfig& 
   put_u64(head.data() + 32, data_size);
   std::memcpy(head.data() + kMmwFixedHeaderBytes, text.data(), text.size());
 
-  impl->tmp_path = path + ".tmp";
-  impl->file = std::fopen(impl->tmp_path.c_str(), "wb");
-  if (impl->file == nullptr) {
-    const int err = errno;
-    impl->tmp_path.clear();  // nothing to remove
-    // A path that cannot name a new file is the caller's mistake; anything else is the system's.
-    const bool bad_path = err == ENOENT || err == ENOTDIR || err == EACCES || err == EISDIR || err == EROFS;
-    const std::string what = path + ": cannot create: " + std::strerror(err);
-    return bad_path ? usage_error(what) : internal_error(what);
+  auto file = AtomicFile::open(path);
+  if (!file.ok()) {
+    // A path that cannot name a new file is the caller's mistake (the tools' usage error).
+    const Status& s = file.status();
+    return s.code() == ErrorCode::bad_input ? usage_error(s.message()) : s;
   }
-  std::setvbuf(impl->file, nullptr, _IOFBF, 1 << 20);
+  impl->file = std::move(file).value();
   impl->tensors = std::move(tensors);
-  MM_RETURN_IF_ERROR(impl->write_bytes(head.data(), head.size()));
+  MM_RETURN_IF_ERROR(impl->file.write(head.data(), head.size()));
   return MmwWriter(std::move(impl));
 }
 
 Status MmwWriter::write_tensor(const void* bytes, uint64_t n) {
   Impl& w = *impl_;
-  if (w.failed || w.done) return internal_error(w.path + ": writer is closed");
-  if (w.next >= w.tensors.size()) return internal_error(w.path + ": more tensors written than declared");
+  if (!w.file.is_open()) return internal_error(w.path() + ": writer is closed");
+  if (w.next >= w.tensors.size()) return internal_error(w.path() + ": more tensors written than declared");
   if (n != w.sizes[w.next]) {
-    return internal_error(w.path + ": tensor '" + w.tensors[w.next].name + "': " + std::to_string(n) + " bytes given, " +
+    return internal_error(w.path() + ": tensor '" + w.tensors[w.next].name + "': " + std::to_string(n) + " bytes given, " +
                           std::to_string(w.sizes[w.next]) + " declared");
   }
-  MM_RETURN_IF_ERROR(w.write_bytes(bytes, n));
+  MM_RETURN_IF_ERROR(w.file.write(bytes, n));
   w.written += n;
   ++w.next;
   return w.pad_to(align_up(w.written, w.alignment));
@@ -158,28 +138,11 @@ Status MmwWriter::write_tensor(const void* bytes, uint64_t n) {
 
 Status MmwWriter::finish() {
   Impl& w = *impl_;
-  if (w.failed || w.done) return internal_error(w.path + ": writer is closed");
+  if (!w.file.is_open()) return internal_error(w.path() + ": writer is closed");
   if (w.next != w.tensors.size()) {
-    return internal_error(w.path + ": " + std::to_string(w.tensors.size() - w.next) + " declared tensor(s) not written");
+    return internal_error(w.path() + ": " + std::to_string(w.tensors.size() - w.next) + " declared tensor(s) not written");
   }
-  std::FILE* f = w.file;
-  w.file = nullptr;
-  if (std::fflush(f) != 0 || std::ferror(f) != 0) {
-    const int err = errno;
-    std::fclose(f);
-    w.failed = true;
-    return internal_error(w.path + ": write failed: " + std::strerror(err));
-  }
-  if (std::fclose(f) != 0) {
-    w.failed = true;
-    return internal_error(w.path + ": write failed: " + std::strerror(errno));
-  }
-  if (std::rename(w.tmp_path.c_str(), w.path.c_str()) != 0) {
-    w.failed = true;
-    return internal_error(w.path + ": cannot rename " + w.tmp_path + " into place: " + std::strerror(errno));
-  }
-  w.done = true;
-  return {};
+  return w.file.commit();
 }
 
 // ---- whole models --------------------------------------------------------------------------------

@@ -303,6 +303,39 @@ struct CliCase {
   const char* fragment;
 };
 
+// Two runs writing the same output and report at the same time: both succeed, the output is
+// the whole of one run's mesh and no temporary file is left.
+TEST(MeshmosaicCli, TwoRunsWritingOneOutput) {
+  TempDir dir;
+  const std::string spot = testing_util::data_path("spot.obj"), out = dir.file("out.ply"), report = dir.file("r.json");
+  const std::string runs[2] = {"meshmosaic --oracle --quiet --segment none " + spot,
+                               "meshmosaic --oracle --quiet --segment random --patch-faces 500 " + spot};
+  std::string alone[2];
+  for (int i = 0; i < 2; ++i) {
+    const std::string path = dir.file("alone" + std::to_string(i) + ".ply");
+    ASSERT_EQ(run(runs[i] + " " + path, dir).exit_code, 0);
+    alone[i] = testing_util::read_bytes(path);
+  }
+  ASSERT_NE(alone[0], alone[1]);
+  for (int round = 0; round < 8; ++round) {
+    std::string both = "(";
+    for (int i = 0; i < 2; ++i) {
+      both += std::string(MM_BINARY_DIR) + "/" + runs[i] + " " + out + " --report " + report + " 2>> " + dir.file("err.txt") +
+              "; echo $? > " + dir.file("rc" + std::to_string(i)) + ") & (";
+    }
+    both += "true); wait";
+    ASSERT_EQ(std::system(both.c_str()), 0);
+    for (int i = 0; i < 2; ++i) EXPECT_EQ(testing_util::read_bytes(dir.file("rc" + std::to_string(i))), "0\n") << round;
+    const std::string got = testing_util::read_bytes(out);
+    EXPECT_TRUE(got == alone[0] || got == alone[1]) << round << ": " << got.size() << " bytes";
+    EXPECT_TRUE(nlohmann::json::parse(testing_util::read_bytes(report), nullptr, false).is_object()) << round;
+  }
+  EXPECT_EQ(testing_util::read_bytes(dir.file("err.txt")), "");
+  for (const auto& e : std::filesystem::directory_iterator(dir.file(""))) {
+    EXPECT_NE(e.path().filename().string()[0], '.') << e.path();
+  }
+}
+
 TEST(MeshmosaicCli, BadInputAndUsageGetOneLineErrorsAndNoOutput) {
   TempDir dir;
   testing_util::write_bytes(dir.file("empty.obj"), "");

@@ -206,7 +206,8 @@ def expect_error(tmp, what, args, code, output):
     r = subprocess.run([PROBE] + args, capture_output=True, text=True)
     msg = r.stderr.strip()
     ok = r.returncode == code and msg.startswith("meshmosaic-probe: error:") and "\n" not in msg
-    leftovers = [f for f in os.listdir(tmp) if f.startswith(os.path.basename(output))]
+    name = os.path.basename(output)  # the output itself, or its hidden temporary ".NAME.*.tmp"
+    leftovers = [f for f in os.listdir(tmp) if f.startswith(name) or f.startswith("." + name + ".")]
     if not ok or leftovers:
         failures.append(f"error case '{what}': exit {r.returncode} (want {code}), stderr {msg!r}, files {leftovers}")
     else:

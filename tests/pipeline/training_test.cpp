@@ -160,8 +160,7 @@ TEST(Training, PointCloudsAndLimits) {
   t.draws = 1;
   t.inputs = {dir.file("missing.obj")};
   EXPECT_EQ(write_trainset(t).status().code(), ErrorCode::bad_input);
-  EXPECT_FALSE(std::filesystem::exists(t.out));
-  EXPECT_FALSE(std::filesystem::exists(t.out + ".tmp"));
+  EXPECT_TRUE(std::filesystem::is_empty(dir.file("")));  // neither the output nor its temporary
 }
 
 // Records what the pipeline hands the model and answers with the oracle's tokens.

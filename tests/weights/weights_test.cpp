@@ -61,7 +61,7 @@ TEST(WeightsRoundTrip, RandomTinyF32) {
   const ModelConfig c = tiny();
   const std::string path = write_random(dir, "tiny.mmw", c, 5);
   EXPECT_LT(std::filesystem::file_size(path), 1000000u);
-  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path()), std::filesystem::directory_iterator()), 1);
   const Weights w = open_ok(path);
   EXPECT_EQ(config_to_json_text(w.config()), config_to_json_text(c));
   EXPECT_EQ(w.version(), 1u);
@@ -301,8 +301,7 @@ TEST(WeightsWriter, ErrorsLeaveNoFile) {
     const float a[2] = {1, 2};
     EXPECT_FALSE(w->write_tensor(a, 4).ok());   // wrong size
   }
-  EXPECT_FALSE(std::filesystem::exists(path));
-  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  EXPECT_TRUE(std::filesystem::is_empty(dir.path()));  // neither the output nor its temporary
   {
     auto w = MmwWriter::create(path, c, "{}", {{"a", DType::f32, {2}}, {"b", DType::f16, {3}}});
     ASSERT_TRUE(w.ok());
@@ -310,8 +309,7 @@ TEST(WeightsWriter, ErrorsLeaveNoFile) {
     EXPECT_TRUE(w->write_tensor(a, 8).ok());
     EXPECT_FALSE(w->finish().ok());  // b not written
   }
-  EXPECT_FALSE(std::filesystem::exists(path));
-  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  EXPECT_TRUE(std::filesystem::is_empty(dir.path()));  // neither the output nor its temporary
   // The writer writes what it is told; the loader then rejects the tensor set.
   {
     auto w = MmwWriter::create(path, c, "{}", {{"a", DType::f32, {2}}});

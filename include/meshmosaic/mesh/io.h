@@ -37,6 +37,7 @@ struct WriteOptions {
 // exists and is writable.
 Status check_output_path(const std::string& path);
 
+// Written atomically (core/atomic_file.h): a failed write leaves no file and an earlier one as it was.
 Status write_mesh(const std::string& path, const Mesh& mesh, const WriteOptions& options = {});
 
 }  // namespace mm

@@ -23,12 +23,8 @@ Result<std::vector<Token>> read_tokens(const std::string& path);
 // "t0 t1 ... tn\n" (just "\n" for no tokens).
 std::string format_tokens(std::span<const Token> tokens);
 
-// Checks before any work: the directory exists and is writable, the path is not a directory.
-// Error: bad_input naming the path.
-Status check_token_output_path(const std::string& path);
-
-// Writes through a temporary file renamed into place: no partial output on failure.
-// Errors: bad_input when the directory does not exist, internal for a failed write.
+// format_tokens() written atomically (core/atomic_file.h): no partial output on failure.
+// Errors: bad_input when the directory does not exist (check_output_file), internal for a failed write.
 Status write_tokens(const std::string& path, std::span<const Token> tokens);
 
 }  // namespace mm

@@ -23,8 +23,8 @@ struct TensorRecord {
 };
 
 // Streams one file: the header is written by create(), then the tensors' bytes in order.
-// The output goes to "<path>.tmp" and is renamed to `path` by finish(); a writer destroyed
-// before finish() (or after an error) removes the temporary file, so no partial output remains.
+// The output is an AtomicFile (core/atomic_file.h) that finish() renames onto `path`; a writer
+// destroyed before finish() (or after an error) removes it, so no partial output remains.
 // It writes whatever tensor list it is given (tests use that to build files the loader must
 // reject); write_weights() below produces exactly the set the config implies.
 class MmwWriter {
