@@ -10,6 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/core/process.h"
 #include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/patch_engine.h"
@@ -17,7 +18,6 @@
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/pipeline/model_generator.h"
 #include "meshmosaic/pipeline/segment.h"
-#include "text_file.h"
 
 namespace mm {
 namespace {
@@ -231,7 +231,7 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   r.write_seconds = run_report.write_seconds;
   r.other_seconds = r.total_seconds - (r.load_seconds + r.segment_seconds + r.prepare_seconds +
                                        run_report.generate_seconds + r.assemble_seconds + r.write_seconds);
-  if (!o.json_path.empty()) MM_RETURN_IF_ERROR(write_text_atomically(o.json_path, r.to_json() + "\n"));
+  if (!o.json_path.empty()) MM_RETURN_IF_ERROR(write_file_atomically(o.json_path, r.to_json() + "\n"));
   return r;
 }
 

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <unordered_set>
 
+#include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/mesh/preprocess.h"
@@ -20,7 +21,6 @@
 #include "meshmosaic/tokenizer/quantize.h"
 #include "meshmosaic/tokenizer/serializer.h"
 #include "patch_frame.h"
-#include "text_file.h"
 
 namespace mm {
 
@@ -154,7 +154,7 @@ Result<Segmentation> segment_shape(const RunOptions& o, Shape& shape, const Segm
     if (ec) return input_error(o.dump_dir + ": cannot create the dump directory: " + ec.message());
     std::string labels_text;
     for (int32_t l : segmentation.labels) labels_text += std::to_string(l) + "\n";
-    MM_RETURN_IF_ERROR(write_text_atomically(o.dump_dir + "/labels.txt", labels_text));
+    MM_RETURN_IF_ERROR(write_file_atomically(o.dump_dir + "/labels.txt", labels_text));
   }
   return segmentation;
 }
@@ -444,7 +444,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     timer.end(RunStage::write, report.write_seconds);
   }
   report.total_seconds = timer.elapsed();
-  if (!o.report_path.empty()) MM_RETURN_IF_ERROR(write_text_atomically(o.report_path, report.to_json().dump(2) + "\n"));
+  if (!o.report_path.empty()) MM_RETURN_IF_ERROR(write_file_atomically(o.report_path, report.to_json().dump(2) + "\n"));
   return report;
 }
 
