@@ -408,7 +408,7 @@ TEST(BenchCli, ReplayJsonTableAndFile) {
 
   const RunResult table = run(common, dir);
   ASSERT_EQ(table.exit_code, 0) << table.err;
-  for (const char* what : {"segmentation", "sampling", "encoder", "prefill", "decoding", "assembly", "total",
+  for (const char* what : {"segmentation", "prepare", "encoder", "prefill", "decoding", "assembly", "total",
                            "faces per minute", "tokens/s", "peak RSS", "f32"})
     EXPECT_NE(table.out.find(what), std::string::npos) << what << "\n" << table.out;
 }
