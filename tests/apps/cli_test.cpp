@@ -1,10 +1,15 @@
 // The apps as a user runs them: exit codes, one-line errors, no partial output.
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <thread>
 
+#include "../mesh/large_meshes.h"
 #include "../mesh/test_util.h"
 #include <nlohmann/json.hpp>
 
@@ -448,6 +453,55 @@ TEST(BenchCli, ReplayErrorsAreOneLineWithTheirExitCode) {
     EXPECT_EQ(r.out, "") << c.name;
     EXPECT_FALSE(std::filesystem::exists(dir.file("r.json"))) << c.name;
   }
+}
+
+
+// Ctrl-C in the middle of a large run (spot subdivided to 1.5M faces, patches from a labels file
+// so that the run reaches its patches quickly even in sanitizer builds): exit 130, one line, and
+// nothing written, not even a temporary.
+TEST(MeshmosaicCli, InterruptOfALargeRunWritesNothing) {
+  TempDir dir;
+  auto spot = read_mesh(testing_util::data_path("spot.obj"));
+  ASSERT_TRUE(spot.ok());
+  Mesh big = *spot;
+  for (int i = 0; i < 4; ++i) big = testing_util::subdivide(big);
+  ASSERT_EQ(big.n_faces(), 1499136u);
+  const std::string input = dir.file("big.ply"), labels = dir.file("labels.txt");
+  ASSERT_TRUE(write_mesh(input, big).ok());
+  std::string label_text;
+  for (size_t f = 0; f < big.n_faces(); ++f) label_text += std::to_string(f / 2000) + "\n";
+  testing_util::write_bytes(labels, label_text);
+
+  const std::string err = dir.file("stderr.txt");
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    std::freopen(err.c_str(), "w", stderr);
+    std::freopen("/dev/null", "w", stdout);
+    const std::string tool = std::string(MM_BINARY_DIR) + "/meshmosaic", segment = "labels:" + labels,
+                      output = dir.file("out.ply"), report = dir.file("report.json");
+    execl(tool.c_str(), tool.c_str(), "--oracle", "--segment", segment.c_str(), "--report", report.c_str(),
+          input.c_str(), output.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  // Interrupt once the first patches are out (a line per patch: stderr is not a terminal).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::minutes(5);
+  while (testing_util::read_bytes(err).find("patch 3/") == std::string::npos &&
+         std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  kill(pid, SIGINT);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 130);
+  const std::string messages = testing_util::read_bytes(err);
+  ASSERT_NE(messages.find("patch 3/"), std::string::npos) << "the run never reached its patches";
+  EXPECT_NE(messages.find("meshmosaic: error: interrupted"), std::string::npos) << messages;
+  std::vector<std::string> left;
+  for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::path(input).parent_path()))
+    left.push_back(entry.path().filename().string());
+  std::sort(left.begin(), left.end());
+  EXPECT_EQ(left, (std::vector<std::string>{"big.ply", "labels.txt", "stderr.txt"}));
 }
 
 }  // namespace
