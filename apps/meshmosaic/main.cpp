@@ -30,11 +30,13 @@ int main(int argc, char** argv) {
   app.add_option("output", o.output_path, "output mesh, format from the extension")->required();
   app.add_option("--model", o.model_path, "model file (.mmw); default: $MESHMOSAIC_MODEL, else the built-in demo model");
   app.add_flag("--oracle", o.oracle, "self-test: each patch's tokens come from the tokenizer, not the network");
-  app.add_option("--segment", o.segment, "auto | random | components | none | labels:FILE")->capture_default_str();
+  app.add_option("--segment", o.segment,
+                 "auto | random | components | none | labels:FILE (one label per face of the input file)")
+      ->capture_default_str();
   app.add_option("--patch-faces", o.patch_faces, "maximum input faces per patch (auto), mean size (random); 0 = scaled to the model's window "
                  "(2000 for DeepMesh)")
       ->capture_default_str();
-  app.add_option("--up", up, "up axis for the patch order: x, y or z")->capture_default_str();
+  app.add_option("--up", up, "up axis, x, y or z: the patch order and auto's splits start at the bottom")->capture_default_str();
   app.add_option("--boundary-margin", o.boundary_margin,
                  "boundary faces lie within this fraction of the bounding-box diagonal")
       ->capture_default_str();

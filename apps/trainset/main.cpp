@@ -33,7 +33,7 @@ int main(int argc, char** argv) {
   app.add_option("--boundary-margin", o.training.boundary_margin,
                  "boundary faces lie within this fraction of the bounding-box diagonal")
       ->capture_default_str();
-  app.add_option("--up", up, "up axis for the patch order: x, y or z")->capture_default_str();
+  app.add_option("--up", up, "up axis, x, y or z: the patch order and auto's splits start at the bottom")->capture_default_str();
   app.add_flag("--oracle-boundary", o.training.oracle_boundary,
                "boundary from the oracle's assembly of the earlier patches (requantized on their own grids, "
                "glued), as a perfect generation leaves it, instead of their input faces");

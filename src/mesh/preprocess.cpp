@@ -73,6 +73,8 @@ EdgeStats edge_stats(const Mesh& mesh) {
 
 CleanReport clean_mesh(Mesh& mesh) {
   CleanReport report;
+  report.n_input_faces = mesh.faces.size();
+  report.input_face.reserve(mesh.faces.size());
   const bool colors = mesh.face_colors.size() == mesh.faces.size();
   size_t kept = 0;
   for (size_t f = 0; f < mesh.faces.size(); ++f) {
@@ -86,6 +88,7 @@ CleanReport clean_mesh(Mesh& mesh) {
       continue;
     }
     if (colors) mesh.face_colors[kept] = mesh.face_colors[f];
+    report.input_face.push_back(static_cast<int32_t>(f));
     mesh.faces[kept++] = t;
   }
   mesh.faces.resize(kept);

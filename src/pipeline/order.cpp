@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <deque>
 #include <set>
+#include <utility>
 
 #include "meshmosaic/pipeline/face_graph.h"
+#include "up_axis.h"
 
 namespace mm {
 
@@ -33,14 +35,10 @@ std::vector<PatchInfo> describe_patches(const Mesh& mesh, const std::vector<int3
 }
 
 std::vector<int32_t> bfs_patch_order(const std::vector<PatchInfo>& patches, int up_axis) {
-  const int a0 = up_axis, a1 = up_axis == 0 ? 1 : 0, a2 = up_axis == 2 ? 1 : 2;
+  // Equal heights fall back on the patch id, so the order is total.
   const auto lower = [&](int32_t p, int32_t q) {
-    const Vec3& c = patches[p].centroid;
-    const Vec3& d = patches[q].centroid;
-    if (c[a0] != d[a0]) return c[a0] < d[a0];
-    if (c[a1] != d[a1]) return c[a1] < d[a1];
-    if (c[a2] != d[a2]) return c[a2] < d[a2];
-    return p < q;
+    return std::pair(height_key(patches[p].centroid, up_axis), p) <
+           std::pair(height_key(patches[q].centroid, up_axis), q);
   };
   const int32_t n = static_cast<int32_t>(patches.size());
   std::vector<int32_t> by_height(n);

@@ -164,6 +164,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   MM_RETURN_IF_ERROR(validate(o));
   MM_ASSIGN_OR_RETURN(SegmentOptions segment_options, parse_segment_mode(o.segment));
   segment_options.seed = o.seed;
+  segment_options.up_axis = o.up_axis;
   if (o.threads > 0) omp_set_num_threads(o.threads);
   RunReport report;
 
@@ -182,19 +183,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   report.generator = generator->description();
   report.input_vertices = mesh.n_vertices();
   report.input_faces = mesh.n_faces();
-  std::vector<int32_t> outside_labels;
-  if (segment_options.mode == SegmentMode::labels) {
-    MM_ASSIGN_OR_RETURN(outside_labels, read_face_labels(segment_options.labels_path, mesh.n_faces()));
-    // Cleaning drops faces: keep the labels of the faces that stay.
-    std::vector<int32_t> kept;
-    for (size_t f = 0; f < mesh.n_faces(); ++f) {
-      const Face& t = mesh.faces[f];
-      if (t[0] != t[1] && t[1] != t[2] && t[0] != t[2] && face_cross(mesh, f).squaredNorm() > 0)
-        kept.push_back(outside_labels[f]);
-    }
-    outside_labels = std::move(kept);
-  }
-  clean_mesh(mesh);
+  const CleanReport cleaned = clean_mesh(mesh);
   if (mesh.faces.empty()) return input_error(o.input_path + ": no faces left after removing degenerate faces");
   const SimilarityTransform to_shape = normalization_transform(bounding_box(mesh), 0.95);
   apply_transform(mesh, to_shape);
@@ -202,13 +191,8 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
 
   // ---- segment and order ----
   stage = Clock::now();
-  Segmentation segmentation;
-  if (segment_options.mode == SegmentMode::labels) {
-    segmentation.labels = std::move(outside_labels);
-    segmentation.n_patches = split_disconnected_labels(mesh, segmentation.labels);
-  } else {
-    MM_ASSIGN_OR_RETURN(segmentation, segment_mesh(mesh, segment_options));
-  }
+  MM_ASSIGN_OR_RETURN(const Segmentation segmentation,
+                      segment_mesh(mesh, segment_options, cleaned.input_face, cleaned.n_input_faces));
   const std::vector<PatchInfo> patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches);
   const std::vector<int32_t> order = bfs_patch_order(patches, o.up_axis);
   report.patches_total = patches.size();

@@ -61,7 +61,7 @@ constexpr std::streamoff kSampleCountOffset = 24;
 Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const TrainingOptions& o) {
   MM_RETURN_IF_ERROR(validate(o));
   // The same load path as run_meshmosaic: cleaned, then the shape frame.
-  clean_mesh(mesh);
+  const CleanReport cleaned = clean_mesh(mesh);
   if (mesh.faces.empty()) return input_error("no faces left after removing degenerate faces");
   apply_transform(mesh, normalization_transform(bounding_box(mesh), 0.95));
 
@@ -69,7 +69,9 @@ Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const Training
   segment_options.mode = o.segment;
   segment_options.patch_faces = o.patch_faces;
   segment_options.seed = seed;
-  MM_ASSIGN_OR_RETURN(Segmentation segmentation, segment_mesh(mesh, segment_options));
+  segment_options.up_axis = o.up_axis;
+  MM_ASSIGN_OR_RETURN(Segmentation segmentation,
+                      segment_mesh(mesh, segment_options, cleaned.input_face, cleaned.n_input_faces));
   const std::vector<PatchInfo> patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches);
 
   TrainingDraw draw;

@@ -51,6 +51,20 @@ TEST(Clean, DropsRepeatedIndexZeroAreaAndUnreferenced) {
   EXPECT_EQ(r.edges.non_manifold_edges, 0u);
 }
 
+TEST(Clean, MapsEveryKeptFaceToItsInputFace) {
+  Mesh m = testing_util::tetrahedron();
+  m.vertices.push_back(Vec3(0.5, 0, 0));  // 4: on edge 0-1
+  const std::vector<Face> good = m.faces;
+  m.faces = {{0, 0, 1}, good[0], good[1], {0, 4, 1}, {2, 3, 2}, good[2], {1, 1, 1}, good[3], {4, 1, 0}};
+  const CleanReport r = clean_mesh(m);
+  EXPECT_EQ(r.n_input_faces, 9u);
+  EXPECT_EQ(r.input_face, (std::vector<int32_t>{1, 2, 5, 7}));
+  EXPECT_EQ(m.faces, good);
+  const CleanReport again = clean_mesh(m);  // nothing left to drop: the identity
+  EXPECT_EQ(again.n_input_faces, 4u);
+  EXPECT_EQ(again.input_face, (std::vector<int32_t>{0, 1, 2, 3}));
+}
+
 TEST(EdgeStats, OpenAndNonManifold) {
   Mesh m;
   m.vertices = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, -1, 0), Vec3(0, 0, 1)};

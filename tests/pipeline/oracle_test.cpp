@@ -254,5 +254,52 @@ TEST(Pipeline, LabelsModeUsesTheGivenPatches) {
   EXPECT_GE(report->patches_total, 2u);  // two labels, split further where not edge-connected
 }
 
+TEST(Pipeline, LabelsCountTheInputFilesFaces) {
+  // Degenerate faces in the file are dropped by cleaning; the labels file still has a line for
+  // each, and the others keep their own labels.
+  testing_util::TempDir dir;
+  auto boat = read_mesh(testing_util::data_path("boat.obj"));
+  ASSERT_TRUE(boat.ok());
+  Mesh input;
+  input.vertices = boat->vertices;
+  std::string labels;
+  std::vector<int32_t> expected;  // per face of the cleaned boat, before splitting
+  for (size_t f = 0; f < boat->n_faces(); ++f) {
+    if (f % 9 == 4) {
+      input.faces.push_back({boat->faces[f][0], boat->faces[f][1], boat->faces[f][0]});
+      labels += "99\n";
+    }
+    input.faces.push_back(boat->faces[f]);
+    const int32_t label = f < boat->n_faces() / 2 ? 4 : 7;
+    labels += std::to_string(label) + "\n";
+    expected.push_back(label);
+  }
+  ASSERT_TRUE(write_mesh(dir.file("in.obj"), input).ok());
+  testing_util::write_bytes(dir.file("labels.txt"), labels);
+  Mesh cleaned = *boat;
+  clean_mesh(cleaned);
+  ASSERT_EQ(cleaned.n_faces(), boat->n_faces());
+  split_disconnected_labels(cleaned, expected);
+  RunOptions o;
+  o.input_path = dir.file("in.obj");
+  o.output_path = dir.file("out.obj");
+  o.oracle = true;
+  o.quiet = true;
+  o.segment = "labels:" + dir.file("labels.txt");
+  o.dump_dir = dir.file("dump");
+  auto report = run_meshmosaic(o);
+  ASSERT_TRUE(report.ok()) << report.status().message();
+  std::string dumped;
+  for (int32_t l : expected) dumped += std::to_string(l) + "\n";
+  EXPECT_EQ(testing_util::read_bytes(dir.file("dump/labels.txt")), dumped);
+  // One label too few for the file's faces (though as many as the cleaned mesh has).
+  testing_util::write_bytes(dir.file("short.txt"), labels.substr(labels.find('\n') + 1));
+  o.segment = "labels:" + dir.file("short.txt");
+  auto short_labels = run_meshmosaic(o);
+  ASSERT_FALSE(short_labels.ok());
+  EXPECT_EQ(short_labels.status().message(), dir.file("short.txt") + ": " + std::to_string(input.n_faces() - 1) +
+                                                 " labels for a mesh of " + std::to_string(input.n_faces()) + " faces");
+}
+
 }  // namespace
 }  // namespace mm

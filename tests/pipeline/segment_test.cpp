@@ -37,6 +37,80 @@ std::map<int32_t, int> pieces_per_label(const Mesh& mesh, const std::vector<int3
   return count;
 }
 
+// A closed box on the grid lines[0] × lines[1] × lines[2], faces winding outward, corners shared.
+// With coordinates that are multiples of 3 every centroid is a whole number and the face graph is
+// computed exactly, so the graph of the box's mirror image is exactly the mirrored graph.
+Mesh grid_box(const std::array<std::vector<double>, 3>& lines) {
+  Mesh box;
+  std::map<std::array<double, 3>, int32_t> index;
+  const auto vertex = [&](const Vec3& p) {
+    auto [it, inserted] = index.try_emplace({p[0], p[1], p[2]}, static_cast<int32_t>(box.vertices.size()));
+    if (inserted) box.vertices.push_back(p);
+    return it->second;
+  };
+  for (int side = 0; side < 6; ++side) {
+    const int a = side / 2, u = (a + 1) % 3, v = (a + 2) % 3;
+    const bool high = side % 2 == 1;
+    const auto corner = [&](size_t i, size_t j) {
+      Vec3 p;
+      p[a] = high ? lines[a].back() : lines[a].front();
+      p[u] = lines[u][i];
+      p[v] = lines[v][j];
+      return vertex(p);
+    };
+    for (size_t i = 0; i + 1 < lines[u].size(); ++i)
+      for (size_t j = 0; j + 1 < lines[v].size(); ++j) {
+        // e_u × e_v = e_a: counter-clockwise seen from outside on the high side.
+        const int32_t p00 = corner(i, j), p10 = corner(i + 1, j), p11 = corner(i + 1, j + 1), p01 = corner(i, j + 1);
+        if (high) {
+          box.faces.push_back({p00, p10, p11});
+          box.faces.push_back({p00, p11, p01});
+        } else {
+          box.faces.push_back({p00, p11, p10});
+          box.faces.push_back({p00, p01, p11});
+        }
+      }
+  }
+  return box;
+}
+
+// Lines from `start` on, `cells` cells of side 3.
+std::vector<double> lines_from(double start, int cells) {
+  std::vector<double> lines;
+  for (int i = 0; i <= cells; ++i) lines.push_back(start + 3.0 * i);
+  return lines;
+}
+
+void append(Mesh& to, const Mesh& from) {
+  const int32_t base = static_cast<int32_t>(to.vertices.size());
+  to.vertices.insert(to.vertices.end(), from.vertices.begin(), from.vertices.end());
+  for (Face f : from.faces) to.faces.push_back({f[0] + base, f[1] + base, f[2] + base});
+}
+
+// Two boxes of 2 × 2 × 2 cells (8 faces a side) and, next to the second, one of a single cell.
+Mesh three_boxes() {
+  Mesh mesh;
+  append(mesh, grid_box({lines_from(0, 2), lines_from(0, 2), lines_from(0, 2)}));
+  append(mesh, grid_box({lines_from(30, 2), lines_from(0, 2), lines_from(0, 2)}));
+  append(mesh, grid_box({lines_from(30, 1), lines_from(0, 1), lines_from(9, 1)}));
+  return mesh;
+}
+
+// The mirror image of `mesh` in the plane y = z, faces still winding outward: the same shape with
+// y and z swapped, so up = z on `mesh` is up = y on the mirror.
+Mesh swap_y_z(Mesh mesh) {
+  for (Vec3& v : mesh.vertices) std::swap(v[1], v[2]);
+  for (Face& f : mesh.faces) std::swap(f[0], f[1]);
+  return mesh;
+}
+
+std::vector<int32_t> labels_of(const Mesh& mesh, SegmentOptions options, int up_axis) {
+  options.up_axis = up_axis;
+  auto seg = segment_mesh(mesh, options);
+  EXPECT_TRUE(seg.ok()) << seg.status().message();
+  return seg.ok() ? seg->labels : std::vector<int32_t>{};
+}
+
 struct ModeCase {
   const char* mode;
   int patch_faces;
@@ -141,23 +215,169 @@ TEST(Segmentation, AutoFollowsCreasesOnACube) {
 TEST(Segmentation, LabelsFileIsValidated) {
   testing_util::TempDir dir;
   const Mesh mesh = load_clean("boat.obj");
+  const auto with_file = [&](const std::string& name) {
+    SegmentOptions options;
+    options.mode = SegmentMode::labels;
+    options.labels_path = dir.file(name);
+    return segment_mesh(mesh, options);
+  };
   std::string good;
   for (size_t f = 0; f < mesh.n_faces(); ++f) good += std::to_string(f < 70 ? 3 : 9) + "\n";
   testing_util::write_bytes(dir.file("good.txt"), good);
-  auto labels = read_face_labels(dir.file("good.txt"), mesh.n_faces());
-  ASSERT_TRUE(labels.ok());
-  EXPECT_EQ((*labels)[0], 3);
-  testing_util::write_bytes(dir.file("short.txt"), "1\n2\n");
+  auto seg = with_file("good.txt");
+  ASSERT_TRUE(seg.ok()) << seg.status().message();
+  EXPECT_EQ(seg->labels[0], 0);
+  EXPECT_GE(seg->n_patches, 2);
+  testing_util::write_bytes(dir.file("short.txt"), good.substr(2));  // one label too few
+  testing_util::write_bytes(dir.file("long.txt"), good + "3\n");     // one too many
   testing_util::write_bytes(dir.file("word.txt"), "1\nx\n");
   testing_util::write_bytes(dir.file("negative.txt"), "1\n-2\n");
-  for (const char* bad : {"short.txt", "word.txt", "negative.txt", "missing.txt"}) {
-    auto r = read_face_labels(dir.file(bad), mesh.n_faces());
-    ASSERT_FALSE(r.ok()) << bad;
+  const std::string n = std::to_string(mesh.n_faces());
+  const std::pair<const char*, std::string> bad[] = {
+      {"short.txt", ": " + std::to_string(mesh.n_faces() - 1) + " labels for a mesh of " + n + " faces"},
+      {"long.txt", ": more labels than the mesh's " + n + " faces"},
+      {"word.txt", ": line 2: 'x' is not a non-negative integer label"},
+      {"negative.txt", ": line 2: '-2' is not a non-negative integer label"},
+      {"missing.txt", ": no such labels file"}};
+  for (const auto& [name, what] : bad) {
+    auto r = with_file(name);
+    ASSERT_FALSE(r.ok()) << name;
     EXPECT_EQ(r.status().code(), ErrorCode::bad_input);
-    EXPECT_NE(r.status().message().find(dir.file(bad)), std::string::npos);
+    EXPECT_EQ(r.status().message(), dir.file(name) + what);
   }
   EXPECT_FALSE(parse_segment_mode("kmeans").ok());
   EXPECT_FALSE(parse_segment_mode("labels:").ok());
+}
+
+TEST(Segmentation, EachModeOnThreeBoxes) {
+  const Mesh mesh = three_boxes();
+  ASSERT_EQ(mesh.n_faces(), 108u);
+  const auto run = [&](const char* mode, int patch_faces, int min_patch_faces, uint64_t seed = 0) {
+    auto options = parse_segment_mode(mode);
+    EXPECT_TRUE(options.ok());
+    options->patch_faces = patch_faces;
+    options->min_patch_faces = min_patch_faces;
+    options->seed = seed;
+    auto seg = segment_mesh(mesh, *options);
+    EXPECT_TRUE(seg.ok()) << mode << ": " << seg.status().message();
+    return seg.ok() ? *seg : Segmentation{};
+  };
+  std::vector<int32_t> box(mesh.n_faces()), side(mesh.n_faces());
+  for (int32_t f = 0; f < 108; ++f) {
+    box[f] = f < 96 ? f / 48 : 2;
+    side[f] = f < 96 ? f / 8 : 12 + (f - 96) / 2;
+  }
+
+  const Segmentation none = run("none", 8, 0);
+  EXPECT_EQ(none.n_patches, 1);
+  EXPECT_EQ(none.labels, std::vector<int32_t>(mesh.n_faces(), 0));
+
+  // The single-cell box (12 faces) is below 16 faces: it joins the box it sits next to.
+  const Segmentation components = run("components", 8, 16);
+  EXPECT_EQ(components.n_patches, 2);
+  std::vector<int32_t> expected = box;
+  for (int32_t f = 96; f < 108; ++f) expected[f] = 1;
+  EXPECT_EQ(components.labels, expected);
+  EXPECT_EQ(run("components", 8, 1).labels, box);
+
+  // A side is a crease region of 8 faces (2 for the small box): with a bound of 8 none is split.
+  const Segmentation automatic = run("auto", 8, 1);
+  EXPECT_EQ(automatic.n_patches, 18);
+  EXPECT_EQ(automatic.labels, side);
+  // With a bound of 6 every side of 8 faces is cut in two (⌈8 / (0.7 · 6)⌉ parts).
+  const Segmentation halves = run("auto", 6, 1);
+  EXPECT_EQ(halves.n_patches, 30);
+  const auto pieces = pieces_per_label(mesh, halves.labels);
+  std::map<int32_t, std::set<int32_t>> sides_of_patch;
+  std::vector<int> size(halves.n_patches, 0);
+  for (int32_t f = 0; f < 108; ++f) {
+    sides_of_patch[halves.labels[f]].insert(side[f]);
+    ++size[halves.labels[f]];
+  }
+  for (int32_t l = 0; l < halves.n_patches; ++l) {
+    EXPECT_EQ(sides_of_patch[l].size(), 1u) << "patch " << l;
+    EXPECT_EQ(pieces.at(l), 1) << "patch " << l;
+    EXPECT_LE(size[l], 6) << "patch " << l;
+  }
+
+  // Random cells never span two boxes (patches are edge-connected); the seed draws them.
+  const Segmentation random = run("random", 12, 0, 4);
+  EXPECT_EQ(random.labels, run("random", 12, 0, 4).labels);
+  EXPECT_GE(random.n_patches, 3);
+  for (const auto& [l, n] : pieces_per_label(mesh, random.labels)) EXPECT_EQ(n, 1) << "patch " << l;
+  std::set<std::vector<int32_t>> draws;
+  for (uint64_t seed = 0; seed < 4; ++seed) draws.insert(run("random", 12, 0, seed).labels);
+  EXPECT_GT(draws.size(), 1u);
+}
+
+TEST(Segmentation, UpAxisIsHonouredInEveryMode) {
+  // An uneven box, so each up axis starts the splits somewhere else.
+  const Mesh box = grid_box({{{0, 3, 9, 12, 21}, {0, 6, 9, 18, 24, 27}, {0, 3, 12, 15, 24, 30, 33}}});
+  const Mesh mirror = swap_y_z(box);
+  for (const char* mode : {"auto", "random", "components", "none"}) {
+    for (uint64_t seed : {0, 1, 2}) {
+      auto options = parse_segment_mode(mode);
+      ASSERT_TRUE(options.ok());
+      options->patch_faces = 40;
+      options->seed = seed;
+      const std::string what = std::string(mode) + " seed " + std::to_string(seed);
+      const std::vector<int32_t> z_up = labels_of(box, *options, 2);
+      EXPECT_EQ(z_up, labels_of(mirror, *options, 1)) << what;
+      if (std::string(mode) == "auto") {
+        EXPECT_NE(z_up, labels_of(box, *options, 1)) << what << ": the up axis changes nothing";
+      }
+    }
+  }
+  SegmentOptions options;
+  options.up_axis = 3;
+  auto bad = segment_mesh(box, options);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), ErrorCode::usage);
+}
+
+TEST(Segmentation, LabelsCountTheInputFacesDegenerateOnesIncluded) {
+  testing_util::TempDir dir;
+  const Mesh box = grid_box({lines_from(0, 2), lines_from(0, 2), lines_from(0, 2)});
+  // Sides 0 and 1 (x low and high, not adjacent) are labelled 5, sides 2-5 are 7; degenerate
+  // faces, dropped by cleaning, go in between with labels of their own.
+  const auto vertex_at = [&](const Vec3& p) {
+    return static_cast<int32_t>(std::find(box.vertices.begin(), box.vertices.end(), p) - box.vertices.begin());
+  };
+  const Face collinear = {vertex_at(Vec3(0, 0, 0)), vertex_at(Vec3(3, 0, 0)), vertex_at(Vec3(6, 0, 0))};
+  for (int32_t v : collinear) ASSERT_LT(static_cast<size_t>(v), box.n_vertices());
+  Mesh input;
+  input.vertices = box.vertices;
+  std::string text;
+  for (size_t f = 0; f < box.n_faces(); ++f) {
+    if (f % 5 == 0) {
+      input.faces.push_back({box.faces[f][0], box.faces[f][0], box.faces[f][1]});  // repeated corner
+      text += "99\n";
+    }
+    if (f % 7 == 3) {
+      input.faces.push_back(collinear);  // zero area
+      text += "98\n";
+    }
+    input.faces.push_back(box.faces[f]);
+    text += f < 16 ? "5\n" : "7\n";
+  }
+  testing_util::write_bytes(dir.file("labels.txt"), text);
+  Mesh cleaned = input;
+  const CleanReport report = clean_mesh(cleaned);
+  ASSERT_EQ(cleaned.n_faces(), box.n_faces());
+  SegmentOptions options;
+  options.mode = SegmentMode::labels;
+  options.labels_path = dir.file("labels.txt");
+  auto seg = segment_mesh(cleaned, options, report.input_face, report.n_input_faces);
+  ASSERT_TRUE(seg.ok()) << seg.status().message();
+  std::vector<int32_t> expected(box.n_faces());
+  for (size_t f = 0; f < box.n_faces(); ++f) expected[f] = f < 8 ? 0 : (f < 16 ? 1 : 2);
+  EXPECT_EQ(seg->n_patches, 3);
+  EXPECT_EQ(seg->labels, expected);
+  // The file counts the input's faces, not the cleaned mesh's.
+  auto cleaned_count = segment_mesh(cleaned, options);
+  ASSERT_FALSE(cleaned_count.ok());
+  EXPECT_EQ(cleaned_count.status().message(),
+            dir.file("labels.txt") + ": more labels than the mesh's " + std::to_string(box.n_faces()) + " faces");
 }
 
 TEST(PatchOrder, EveryPatchAfterAComponentsFirstTouchesAnEarlierOne) {

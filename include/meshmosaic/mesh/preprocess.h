@@ -32,12 +32,15 @@ struct EdgeStats {
 EdgeStats edge_stats(const Mesh& mesh);
 
 struct CleanReport {
+  size_t n_input_faces = 0;            // faces before cleaning
+  std::vector<int32_t> input_face;     // (n_kept_faces): index among the input faces of each kept face
   size_t dropped_repeated_index = 0;   // faces with a vertex index twice
   size_t dropped_zero_area = 0;        // faces whose corners are collinear or coincident
   size_t dropped_unreferenced = 0;     // vertices no face uses
   EdgeStats edges;                     // of the cleaned mesh
 };
 // Drops faces with a repeated index or zero area and unreferenced vertices (order preserved).
+// Whatever is attached to the input's faces follows them through `input_face`.
 CleanReport clean_mesh(Mesh& mesh);
 
 enum class Connectivity { edge, vertex };

@@ -19,8 +19,9 @@ struct PatchInfo {
 std::vector<PatchInfo> describe_patches(const Mesh& mesh, const std::vector<int32_t>& labels, int32_t n_patches);
 
 // BFS order. `up_axis` 0, 1 or 2: "lowest" compares the centroid on the up axis first, then on the
-// remaining axes in x, y, z order. Neighbours are queued lowest first; when the queue empties, the
-// next component starts at the lowest unvisited patch.
+// remaining axes in x, y, z order (the rule segmentation starts its splits from too). Neighbours
+// are queued lowest first; when the queue empties, the next component starts at the lowest
+// unvisited patch.
 std::vector<int32_t> bfs_patch_order(const std::vector<PatchInfo>& patches, int up_axis);
 
 }  // namespace mm

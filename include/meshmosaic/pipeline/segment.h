@@ -18,7 +18,8 @@ struct SegmentOptions {
   int patch_faces = 2000;      // upper bound on input faces per patch (auto); mean size (random)
   int min_patch_faces = 0;     // slivers below this are merged (0: patch_faces / 20, at least 8)
   uint64_t seed = 0;           // random mode
-  std::string labels_path;     // labels mode: one integer per line, in face order
+  int up_axis = 1;             // 0 x, 1 y, 2 z (--up): auto splits a region from its lowest face
+  std::string labels_path;     // labels mode: one integer per line, one line per face of the input
 };
 
 // Patch size for a model whose level-0 window is `window` tokens: the paper's 2000 faces per patch
@@ -33,12 +34,15 @@ struct Segmentation {
   int32_t n_patches = 0;
 };
 
-// `mesh` must be clean (no degenerate faces). Errors: labels file missing, malformed, wrong count.
+// `mesh` is the cleaned input (no degenerate faces): its face k is face input_face[k] of the
+// n_input_faces faces the input had as read (CleanReport::input_face, n_input_faces), which is
+// what a labels file counts. Errors: options out of range (usage); no faces, labels file
+// missing, malformed or not of n_input_faces labels (bad_input: the message names the file, and
+// the line when one line is at fault).
+Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& options,
+                                  const std::vector<int32_t>& input_face, size_t n_input_faces);
+// The same for a mesh whose faces are the input's (cleaning dropped none).
 Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& options);
-
-// Reads per-face labels (one non-negative integer per line, blank lines ignored); the count must
-// equal n_faces. Errors name the file and the line.
-Result<std::vector<int32_t>> read_face_labels(const std::string& path, size_t n_faces);
 
 // Splits every label into its edge-connected pieces and renumbers labels in order of each
 // patch's lowest face index. Returns the number of patches.
