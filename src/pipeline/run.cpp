@@ -107,8 +107,8 @@ void final_cleanup(Mesh& mesh, std::vector<int32_t>& face_patch) {
 // The input, cleaned, in the shape frame ([-0.95, 0.95] on its longest side).
 struct Shape {
   Mesh mesh;
-  SimilarityTransform to_shape;       // input frame -> shape frame
-  std::vector<int32_t> labels;        // labels mode: the label of each kept face
+  SimilarityTransform to_shape;  // input frame -> shape frame
+  CleanReport cleaned;           // with the input face of every kept face (labels files count those)
 };
 
 Result<std::unique_ptr<PatchGenerator>> open_generator(const RunOptions& o, const GeneratorFactory& make_generator) {
@@ -117,37 +117,21 @@ Result<std::unique_ptr<PatchGenerator>> open_generator(const RunOptions& o, cons
   return make_generator(o.model_path, EngineOptions{o.threads, o.kv_dtype});
 }
 
-Result<Shape> load_shape(const RunOptions& o, const SegmentOptions& segment_options, RunReport& report) {
+Result<Shape> load_shape(const RunOptions& o, RunReport& report) {
   Shape shape;
   MM_ASSIGN_OR_RETURN(shape.mesh, read_mesh(o.input_path));
   report.input_vertices = shape.mesh.n_vertices();
   report.input_faces = shape.mesh.n_faces();
-  if (segment_options.mode == SegmentMode::labels) {
-    MM_ASSIGN_OR_RETURN(shape.labels, read_face_labels(segment_options.labels_path, shape.mesh.n_faces()));
-    // Cleaning drops faces: keep the labels of the faces that stay.
-    std::vector<int32_t> kept;
-    for (size_t f = 0; f < shape.mesh.n_faces(); ++f) {
-      const Face& t = shape.mesh.faces[f];
-      if (t[0] != t[1] && t[1] != t[2] && t[0] != t[2] && face_cross(shape.mesh, f).squaredNorm() > 0)
-        kept.push_back(shape.labels[f]);
-    }
-    shape.labels = std::move(kept);
-  }
-  clean_mesh(shape.mesh);
+  shape.cleaned = clean_mesh(shape.mesh);
   if (shape.mesh.faces.empty()) return input_error(o.input_path + ": no faces left after removing degenerate faces");
   shape.to_shape = normalization_transform(bounding_box(shape.mesh), 0.95);
   apply_transform(shape.mesh, shape.to_shape);
   return shape;
 }
 
-Result<Segmentation> segment_shape(const RunOptions& o, Shape& shape, const SegmentOptions& segment_options) {
-  Segmentation segmentation;
-  if (segment_options.mode == SegmentMode::labels) {
-    segmentation.labels = std::move(shape.labels);
-    segmentation.n_patches = split_disconnected_labels(shape.mesh, segmentation.labels);
-  } else {
-    MM_ASSIGN_OR_RETURN(segmentation, segment_mesh(shape.mesh, segment_options));
-  }
+Result<Segmentation> segment_shape(const RunOptions& o, const Shape& shape, const SegmentOptions& segment_options) {
+  MM_ASSIGN_OR_RETURN(Segmentation segmentation, segment_mesh(shape.mesh, segment_options, shape.cleaned.input_face,
+                                                              shape.cleaned.n_input_faces));
   if (!o.dump_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(o.dump_dir, ec);
@@ -397,9 +381,10 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   MM_RETURN_IF_ERROR(validate(o));
   MM_ASSIGN_OR_RETURN(SegmentOptions segment_options, parse_segment_mode(o.segment));
   segment_options.seed = o.seed;
+  segment_options.up_axis = o.up_axis;
   if (o.threads > 0) omp_set_num_threads(o.threads);
 
-  MM_ASSIGN_OR_RETURN(Shape shape, load_shape(o, segment_options, report));
+  MM_ASSIGN_OR_RETURN(const Shape shape, load_shape(o, report));
   MM_ASSIGN_OR_RETURN(const std::unique_ptr<PatchGenerator> generator, open_generator(o, make_generator));
   report.generator = generator->description();
   segment_options.patch_faces = o.patch_faces > 0 ? o.patch_faces : generator->patch_faces();
