@@ -278,7 +278,6 @@ TEST(Pipeline, LabelsCountTheInputFilesFaces) {
   o.input_path = dir.file("in.obj");
   o.output_path = dir.file("out.obj");
   o.oracle = true;
-  o.quiet = true;
   o.segment = "labels:" + dir.file("labels.txt");
   o.dump_dir = dir.file("dump");
   auto report = run_meshmosaic(o);
