@@ -249,8 +249,7 @@ Result<const float*> TensorMap::find(const std::string& name, const std::vector<
   return it->second.data.data();
 }
 
-Result<ModelWeights> bind_weights(const ModelConfig& config, const TensorSource& source) {
-  MM_RETURN_IF_ERROR(validate_config(config));
+Result<ModelWeights> bind_weights(const ValidConfig& config, const TensorSource& source) {
   Binder b(source);
   ModelWeights w;
   visit_tensors(config, w, [&](const TensorSpec& spec, TensorSlot slot) {

@@ -4,8 +4,8 @@
 
 namespace mm {
 
-Result<Model> Model::create(const ModelConfig& config, ModelWeights weights) {
-  MM_RETURN_IF_ERROR(validate_config(config));
+Result<Model> Model::create(const ValidConfig& valid, ModelWeights weights) {
+  const ModelConfig& config = valid;
   const DecoderConfig& d = config.decoder;
   const ExtensionsConfig& x = config.extensions;
   if (static_cast<int>(weights.decoder.levels.size()) != config.n_levels() ||

@@ -9,6 +9,7 @@
 #include <cerrno>
 #include <cstring>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 #include <unordered_map>
 
@@ -138,7 +139,7 @@ struct Weights::Impl {
   size_t map_len = 0;
   uint32_t version = 0;
   uint32_t alignment = 0;
-  ModelConfig config;
+  std::optional<ValidConfig> config;  // set by parse_mmw
   std::string provenance;
   // Storage behind the views: filled completely before the views are made, never resized after.
   std::vector<std::string> names;
@@ -413,7 +414,7 @@ Status validate_mmw_buffer(const void* data, size_t size) {
   return parse_mmw(size && data ? static_cast<const unsigned char*>(data) : empty, data ? size : 0, impl);
 }
 
-const ModelConfig& Weights::config() const { return impl_->config; }
+const ValidConfig& Weights::config() const { return *impl_->config; }
 const std::string& Weights::path() const { return impl_->path; }
 uint64_t Weights::file_size() const { return impl_->size; }
 uint32_t Weights::version() const { return impl_->version; }

@@ -190,9 +190,8 @@ DType storage_dtype(DType requested, std::span<const int64_t> shape) {
   return requested;
 }
 
-Status write_weights(const std::string& path, const ModelConfig& config, DType dtype, const std::string& provenance_json,
+Status write_weights(const std::string& path, const ValidConfig& config, DType dtype, const std::string& provenance_json,
                      const TensorFill& fill) {
-  MM_RETURN_IF_ERROR(validate_config(config));
   const std::vector<TensorSpec> specs = expected_tensors(config);
   std::vector<TensorRecord> records;
   records.reserve(specs.size());
@@ -282,7 +281,8 @@ void random_tensor_values(const ModelConfig& config, const RandomInit& init, con
 
 Status write_random_weights(const std::string& path, const ModelConfig& config, const RandomInit& init, DType dtype,
                             const std::string& provenance_json) {
-  return write_weights(path, config, dtype, provenance_json,
+  MM_ASSIGN_OR_RETURN(const ValidConfig valid, ValidConfig::make(config));
+  return write_weights(path, valid, dtype, provenance_json,
                        [&](const TensorSpec& spec, size_t, float* values) { random_tensor_values(config, init, spec, values); });
 }
 

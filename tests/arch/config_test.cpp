@@ -1,4 +1,5 @@
-// ModelConfig: presets, validation, JSON mapping and the expected tensor list.
+// ModelConfig: presets, validation, ValidConfig, JSON errors and the expected tensor list
+// (config_json_test.cpp: the JSON text and every key).
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -8,6 +9,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <type_traits>
 
 #include "meshmosaic/arch/config.h"
 #include "meshmosaic/arch/tensors.h"
@@ -156,47 +158,10 @@ TEST(ConfigTensors, FourLevelsGeneralise) {
   EXPECT_FALSE(names.count("transformer.h.hourglass.hourglass.hourglass.downsample.proj.weight"));
 }
 
-TEST(ConfigJson, RoundTripAllPresetsAndExtensions) {
-  for (const std::string& name : preset_names()) {
-    for (int ext = 0; ext < 2; ++ext) {
-      ModelConfig c = preset(name);
-      if (ext) {
-        c.extensions.global_condition = true;
-        c.extensions.boundary_gru = true;
-        c.extensions.gru_hidden = default_gru_hidden(c);
-        c.extensions.boundary_prefix = true;
-        c.extensions.global_frame = "patch";
-        c.extensions.max_boundary_faces = 300;
-      }
-      const std::string text = config_to_json_text(c);
-      auto back = config_from_json_text(text);
-      ASSERT_TRUE(back.ok()) << back.status().message();
-      EXPECT_EQ(config_to_json_text(*back), text);
-      EXPECT_EQ(back->decoder.norm_eps, c.decoder.norm_eps);
-      EXPECT_EQ(back->extensions.gru_hidden, c.extensions.gru_hidden);
-      EXPECT_EQ(expected_tensors(*back).size(), expected_tensors(c).size());
-    }
-  }
-  // Floats are written in their shortest form.
-  EXPECT_NE(config_to_json_text(preset("tiny")).find("1e-05"), std::string::npos);
-}
-
 json tiny_json() {
   json j;
   config_to_json(preset("tiny"), j);
   return j;
-}
-
-TEST(ConfigJson, UnknownKeysIgnoredExtensionsOptional) {
-  json j = tiny_json();
-  j["future_key"] = {1, 2, 3};
-  j["decoder"]["another"] = "x";
-  j.erase("extensions");
-  auto c = config_from_json(j);
-  ASSERT_TRUE(c.ok()) << c.status().message();
-  EXPECT_FALSE(c->extensions.boundary_gru);
-  EXPECT_EQ(c->extensions.max_boundary_faces, 512);
-  EXPECT_EQ(c->extensions.global_frame, "shape");
 }
 
 struct JsonCase {
@@ -273,6 +238,27 @@ TEST(ConfigValidate, RejectsInconsistentConfigs) {
     ASSERT_FALSE(s.ok()) << tc.what;
     EXPECT_NE(s.message().find(tc.field), std::string::npos) << tc.what << ": " << s.message();
   }
+}
+
+// A config is validated where a ValidConfig is made and nowhere downstream: what a model load
+// goes through (bind_weights, Model::create) takes a ValidConfig, which nothing converts to.
+static_assert(!std::is_convertible_v<ModelConfig, ValidConfig>);
+static_assert(!std::is_constructible_v<ValidConfig, ModelConfig>);
+static_assert(std::is_convertible_v<const ValidConfig&, const ModelConfig&>);
+static_assert(!std::is_invocable_v<decltype(&bind_weights), const ModelConfig&, const TensorSource&>);
+static_assert(std::is_invocable_v<decltype(&bind_weights), const ValidConfig&, const TensorSource&>);
+
+TEST(ValidConfig, MadeOnlyFromAValidConfig) {
+  ModelConfig c = preset("tiny");
+  auto v = ValidConfig::make(c);
+  ASSERT_TRUE(v.ok()) << v.status().message();
+  EXPECT_TRUE(v->get() == c);
+  EXPECT_EQ((*v)->decoder.n_embd, 16);
+  c.decoder.n_head = 3;
+  auto bad = ValidConfig::make(c);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), ErrorCode::model);
+  EXPECT_EQ(bad.status().message(), validate_config(c).message());
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <type_traits>
 #include <vector>
 
 #include "../mesh/test_util.h"
@@ -18,6 +19,11 @@
 
 namespace mm {
 namespace {
+
+// load_model validates the file's config once, while Weights::open reads it; binding and the
+// model take that ValidConfig and cannot be handed an unchecked one.
+static_assert(!std::is_invocable_v<decltype(&Model::create), const ModelConfig&, ModelWeights>);
+static_assert(std::is_invocable_v<decltype(&Model::create), const ValidConfig&, ModelWeights>);
 
 // Logits after a 4-token prompt (batched prefill), then after each of 6 single steps.
 std::vector<std::vector<float>> run_logits(const Model& model, const ModelConfig& config) {
@@ -72,9 +78,10 @@ TEST(LoadModel, ComputesInTheStoredDtype) {
     TensorMap values;
     for (const TensorView& t : loaded->file.tensors())
       values.tensors[std::string(t.name)] = {std::vector<int64_t>(t.shape.begin(), t.shape.end()), t.to_f32()};
-    auto bound = bind_weights(config, values);
+    const ValidConfig valid = testing_util::valid(config);
+    auto bound = bind_weights(valid, values);
     ASSERT_TRUE(bound.ok()) << bound.status().message();
-    auto reference = Model::create(config, *bound);
+    auto reference = Model::create(valid, *bound);
     ASSERT_TRUE(reference.ok());
     const auto got = run_logits(loaded->model, config), want = run_logits(*reference, config);
     ASSERT_EQ(got.size(), want.size());

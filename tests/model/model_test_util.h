@@ -1,9 +1,22 @@
 // Configs shared by the model tests.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include "meshmosaic/arch/config.h"
 
 namespace mm::testing_util {
+
+// `c` as the ValidConfig that bind_weights and Model::create take; a test failure (and the tiny
+// preset instead) when it is not valid.
+inline ValidConfig valid(const ModelConfig& c) {
+  auto v = ValidConfig::make(c);
+  if (!v.ok()) {
+    ADD_FAILURE() << v.status().message();
+    v = ValidConfig::make(*preset_config("tiny"));
+  }
+  return *v;
+}
 
 // The tiny preset with every width a multiple of 32, so that q8_0 applies to all its matrices.
 inline ModelConfig blocked_tiny_config() {

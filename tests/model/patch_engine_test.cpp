@@ -15,6 +15,7 @@
 #include "meshmosaic/model/sampler.h"
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/weights/writer.h"
+#include "model_test_util.h"
 
 namespace mm {
 namespace {
@@ -30,9 +31,9 @@ std::unique_ptr<TestModel> make_model(const ModelConfig& config, uint64_t seed, 
   auto t = std::make_unique<TestModel>();
   t->config = config;
   t->tensors = random_tensor_map(config, seed, zero_extensions);
-  auto weights = bind_weights(t->config, t->tensors);
+  auto weights = bind_weights(testing_util::valid(t->config), t->tensors);
   EXPECT_TRUE(weights.ok()) << weights.status().message();
-  auto model = Model::create(t->config, *weights);
+  auto model = Model::create(testing_util::valid(t->config), *weights);
   EXPECT_TRUE(model.ok()) << model.status().message();
   t->model = std::move(*model);
   return t;
@@ -383,17 +384,18 @@ TEST(PatchEngine, Errors) {
 TEST(PatchEngine, ExtensionTensorsAreBoundByName) {
   const ModelConfig c = tiny("gru,global");
   TensorMap tensors = random_tensor_map(c, 1);
-  ASSERT_TRUE(bind_weights(c, tensors).ok());
+  const ValidConfig valid = testing_util::valid(c);
+  ASSERT_TRUE(bind_weights(valid, tensors).ok());
   TensorMap missing = tensors;
   missing.tensors.erase("boundary_gru.gru.weight_hh_l0");
-  auto w = bind_weights(c, missing);
+  auto w = bind_weights(valid, missing);
   ASSERT_FALSE(w.ok());
   EXPECT_NE(w.status().message().find("boundary_gru.gru.weight_hh_l0"), std::string::npos) << w.status().message();
   TensorMap shaped = tensors;
   shaped.tensors["global_condition.proj.weight"].shape = {16, 8};
-  EXPECT_FALSE(bind_weights(c, shaped).ok());
+  EXPECT_FALSE(bind_weights(valid, shaped).ok());
   // Extension tensors in a source whose config has the extensions off: a mismatch.
-  auto extra = bind_weights(tiny(), tensors);
+  auto extra = bind_weights(testing_util::valid(tiny()), tensors);
   ASSERT_FALSE(extra.ok());
   EXPECT_NE(extra.status().message().find("tensors"), std::string::npos) << extra.status().message();
 }

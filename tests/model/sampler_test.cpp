@@ -81,6 +81,7 @@ TEST(Sampler, NonFiniteLogitsAreNeverDrawn) {
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/tokenizer/grammar.h"
 #include "meshmosaic/weights/writer.h"
+#include "model_test_util.h"
 
 namespace mm {
 namespace {
@@ -88,9 +89,10 @@ namespace {
 TEST(GrammarFilter, GeneratedStreamsFollowTheGrammar) {
   ModelConfig cfg = *preset_config("tiny");
   TensorMap tensors = random_tensor_map(cfg, 5);
-  auto weights = bind_weights(cfg, tensors);
+  const ValidConfig valid = testing_util::valid(cfg);
+  auto weights = bind_weights(valid, tensors);
   ASSERT_TRUE(weights.ok());
-  auto model = Model::create(cfg, *weights);
+  auto model = Model::create(valid, *weights);
   ASSERT_TRUE(model.ok());
   Condition cond;
   cond.n_tokens = 3;
@@ -127,7 +129,8 @@ TEST(GrammarFilter, WithoutTheFilterRandomModelsBreakTheGrammar) {
   // grammar rejects, so the test above can fail.
   ModelConfig cfg = *preset_config("tiny");
   TensorMap tensors = random_tensor_map(cfg, 5);
-  auto model = Model::create(cfg, *bind_weights(cfg, tensors));
+  const ValidConfig valid = testing_util::valid(cfg);
+  auto model = Model::create(valid, *bind_weights(valid, tensors));
   ASSERT_TRUE(model.ok());
   Condition cond;
   cond.n_tokens = 3;

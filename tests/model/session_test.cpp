@@ -12,6 +12,7 @@
 #include "meshmosaic/model/sampler.h"
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/weights/writer.h"
+#include "model_test_util.h"
 #include "naive_model.h"
 
 namespace mm {
@@ -25,9 +26,9 @@ struct TestModel {
 
 TestModel make_model(const ModelConfig& config, uint64_t seed) {
   TestModel t{config, random_tensor_map(config, seed), {}};
-  auto weights = bind_weights(t.config, t.tensors);
+  auto weights = bind_weights(testing_util::valid(t.config), t.tensors);
   EXPECT_TRUE(weights.ok()) << weights.status().message();
-  auto model = Model::create(t.config, *weights);
+  auto model = Model::create(testing_util::valid(t.config), *weights);
   EXPECT_TRUE(model.ok()) << model.status().message();
   t.model = std::move(*model);
   return t;
@@ -284,11 +285,12 @@ TEST(Session, RejectsBadPromptsAndTokens) {
 TEST(Weights, ConfigNotMatchingTensorsIsAnError) {
   const ModelConfig cfg = tiny();
   TensorMap tensors = random_tensor_map(cfg, 1);
-  ASSERT_TRUE(bind_weights(cfg, tensors).ok());
+  const ValidConfig valid = testing_util::valid(cfg);
+  ASSERT_TRUE(bind_weights(valid, tensors).ok());
   {
     TensorMap m = tensors;
     m.tensors.erase("transformer.h.hourglass.pre_layer.0.mlp.swiglu.w3.weight");
-    auto w = bind_weights(cfg, m);
+    auto w = bind_weights(valid, m);
     ASSERT_FALSE(w.ok());
     EXPECT_EQ(w.status().code(), ErrorCode::model);
     EXPECT_NE(w.status().message().find("transformer.h.hourglass.pre_layer.0.mlp.swiglu.w3.weight"), std::string::npos);
@@ -296,7 +298,7 @@ TEST(Weights, ConfigNotMatchingTensorsIsAnError) {
   {
     TensorMap m = tensors;
     m.tensors["transformer.h.downsample.proj.weight"].shape = {16, 47};
-    auto w = bind_weights(cfg, m);
+    auto w = bind_weights(valid, m);
     ASSERT_FALSE(w.ok());
     EXPECT_NE(w.status().message().find("shape"), std::string::npos) << w.status().message();
   }
@@ -304,10 +306,10 @@ TEST(Weights, ConfigNotMatchingTensorsIsAnError) {
     // tensors of a deeper model than the config says
     ModelConfig deeper = cfg;
     deeper.decoder.levels[2].n_pre = 3;
-    auto w = bind_weights(cfg, random_tensor_map(deeper, 1));
+    auto w = bind_weights(valid, random_tensor_map(deeper, 1));
     ASSERT_FALSE(w.ok());
     EXPECT_NE(w.status().message().find("tensors"), std::string::npos) << w.status().message();
-    auto w2 = bind_weights(deeper, tensors);
+    auto w2 = bind_weights(testing_util::valid(deeper), tensors);
     ASSERT_FALSE(w2.ok());
     EXPECT_NE(w2.status().message().find("pre_layer.2"), std::string::npos) << w2.status().message();
   }

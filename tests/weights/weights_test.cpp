@@ -3,8 +3,11 @@
 #include <sys/stat.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
+#include <type_traits>
 
 #include "meshmosaic/weights/tools.h"
 #include "meshmosaic/weights/weights.h"
@@ -114,7 +117,7 @@ TEST(WeightsRoundTrip, ExtensionsRandomOrZero) {
   EXPECT_EQ(c.extensions.gru_hidden, 12);
   for (bool zero : {false, true}) {
     const Weights w = open_ok(write_random(dir, zero ? "z.mmw" : "r.mmw", c, 3, DType::f32, zero));
-    EXPECT_TRUE(w.config().extensions.boundary_gru);
+    EXPECT_TRUE(w.config()->extensions.boundary_gru);
     for (const char* name : {"global_condition.proj.weight", "global_condition.proj.bias", "boundary_gru.proj.weight", "boundary_gru.proj.bias"}) {
       auto t = w.get(name);
       ASSERT_TRUE(t.ok()) << name;
@@ -277,6 +280,30 @@ TEST(WeightsOpen, FileLevelErrors) {
   auto f = Weights::open(fifo);
   ASSERT_FALSE(f.ok());
   EXPECT_NE(f.status().message().find("not a regular file"), std::string::npos);
+}
+
+// The config of an open file was validated while it was read (config_from_json); nothing
+// validates it again: the writer and the model take the ValidConfig the file holds.
+static_assert(std::is_same_v<decltype(std::declval<const Weights&>().config()), const ValidConfig&>);
+static_assert(!std::is_invocable_v<decltype(&write_weights), const std::string&, const ModelConfig&, DType,
+                                   const std::string&, const TensorFill&>);
+
+// The shipped demo model loads unchanged, and the config text written for what was read is the
+// file's own, byte for byte.
+TEST(WeightsOpen, DemoModelConfigTextUnchanged) {
+  const std::string path = std::string(MESHMOSAIC_SOURCE_DIR) + "/models/demo.mmw";
+  const Weights w = open_ok(path);
+  std::ifstream in(path, std::ios::binary);
+  std::string fixed(kMmwFixedHeaderBytes, '\0');
+  ASSERT_TRUE(in.read(fixed.data(), static_cast<std::streamsize>(fixed.size())));
+  uint64_t json_size = 0;
+  std::memcpy(&json_size, fixed.data() + 16, sizeof(json_size));
+  ASSERT_LT(json_size, kMmwMaxJsonBytes);
+  std::string header(static_cast<size_t>(json_size), '\0');
+  ASSERT_TRUE(in.read(header.data(), static_cast<std::streamsize>(header.size())));
+  json config;
+  config_to_json(w.config(), config);
+  EXPECT_EQ(header.rfind("{\"config\":" + config.dump() + ",", 0), 0u) << header.substr(0, 200);
 }
 
 TEST(WeightsWriter, ErrorsLeaveNoFile) {

@@ -1,10 +1,13 @@
 // The architecture of a model, as the .mmw header describes it. Weights, State and the engine
-// all read this one struct; src/arch/config.cpp holds the presets, validation and JSON mapping,
-// arch/tensors.h the tensors an architecture has.
+// all read this one struct. Its JSON keys, their types, required/optional and simple ranges are
+// one table (src/arch/config_schema.h) that reading, writing and validation walk; the presets are
+// in config_presets.cpp, the checks in config_validate.cpp, the JSON mapping in config_json.cpp;
+// arch/tensors.h has the tensors an architecture has.
 #pragma once
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <string_view>
 #include <vector>
 
@@ -21,6 +24,7 @@ struct HourglassLevel {
   int n_pre = 0;
   int n_post = 0;
   int shorten = 0;
+  bool operator==(const HourglassLevel&) const = default;
 };
 
 struct DecoderConfig {
@@ -35,6 +39,7 @@ struct DecoderConfig {
   float norm_eps = 1e-5f;          // RMSNorm eps of the decoder
   int window = 9000;               // KV window at level 0 (levels below: ceil(window / 3^l))
   int slide = 4500;                // rebuild every `slide` tokens past the first window
+  bool operator==(const DecoderConfig&) const = default;
 };
 
 // Michelangelo point-cloud encoder plus DeepMesh's projections to the decoder width.
@@ -51,6 +56,7 @@ struct EncoderConfig {
   int cond_dim = 1024;             // cond_head_proj / cond_proj output; `linear` maps it to n_embd
   int n_points = 16384;            // points per cloud the model expects
   int input_features() const { return 3 + 6 * n_freqs + point_feats; }
+  bool operator==(const EncoderConfig&) const = default;
 };
 
 // MeshMosaic additions; all off for a converted DeepMesh checkpoint.
@@ -61,6 +67,7 @@ struct ExtensionsConfig {
   bool boundary_prefix = false;    // boundary tokens prepended to the prompt before BOS
   int max_boundary_faces = 512;
   std::string global_frame = "shape";  // "shape" or "patch": frame of the global point cloud
+  bool operator==(const ExtensionsConfig&) const = default;
 };
 
 // Token ids (DeepMesh vocabulary).
@@ -74,6 +81,7 @@ struct VocabConfig {
   // Swap x and z of decoded coordinates, as DeepMesh's sample.py does (spec A.10): true for
   // converted DeepMesh checkpoints, false for models trained on our tokenizer's own frame.
   bool decode_swap_xz = false;
+  bool operator==(const VocabConfig&) const = default;
 };
 
 struct ModelConfig {
@@ -89,7 +97,13 @@ struct ModelConfig {
     return n_cond + (extensions.global_condition ? n_cond : 0) + (extensions.boundary_gru ? 1 : 0);
   }
   int n_levels() const { return static_cast<int>(decoder.levels.size()); }
-  int n_blocks() const;  // decoder blocks over all levels (21 for DeepMesh)
+  // Decoder blocks over all levels (21 for DeepMesh).
+  int n_blocks() const {
+    int n = 0;
+    for (const HourglassLevel& lv : decoder.levels) n += lv.n_pre + lv.n_post;
+    return n;
+  }
+  bool operator==(const ModelConfig&) const = default;
 };
 
 // ---- presets --------------------------------------------------------------------------------
@@ -115,13 +129,31 @@ Status enable_extensions(ModelConfig& config, std::string_view list, int gru_hid
 // value. The message names the offending field, e.g. "decoder.head_size: 127 must be even".
 Status validate_config(const ModelConfig& config);
 
+// A ModelConfig that has passed validate_config. Only make() builds one (config_from_json returns
+// one too, through make()), so whatever takes a ValidConfig (bind_weights, Model::create,
+// write_weights, Weights::config()) relies on it without checking again: loading a model file
+// validates its config exactly once, in config_from_json. Read it like a const ModelConfig.
+class ValidConfig {
+ public:
+  static Result<ValidConfig> make(ModelConfig config);
+
+  const ModelConfig& get() const { return config_; }
+  const ModelConfig* operator->() const { return &config_; }
+  operator const ModelConfig&() const { return config_; }  // NOLINT: read-only use anywhere
+
+ private:
+  explicit ValidConfig(ModelConfig config) : config_(std::move(config)) {}
+  ModelConfig config_;
+};
+
 // ---- JSON mapping (the "config" object of the .mmw header, see weights-format/SPEC.md) -----
 
 void config_to_json(const ModelConfig& config, nlohmann::json& out);
 std::string config_to_json_text(const ModelConfig& config, int indent = 2);
 // Reads and validates. Required keys missing or of the wrong type are errors naming the key;
-// unknown keys are ignored; the optional "extensions" keys default to off.
-Result<ModelConfig> config_from_json(const nlohmann::json& in);
-Result<ModelConfig> config_from_json_text(std::string_view text);
+// unknown keys are ignored (newer writers may add some); the optional "extensions" keys default
+// to off.
+Result<ValidConfig> config_from_json(const nlohmann::json& in);
+Result<ValidConfig> config_from_json_text(std::string_view text);
 
 }  // namespace mm

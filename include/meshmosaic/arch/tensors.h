@@ -195,6 +195,6 @@ int64_t parameter_count(const ModelConfig& config);
 
 // Binds every tensor of `config`. Errors name the tensor: missing, wrong shape, a vector not in
 // f32, or a source holding tensors the config does not use (its config does not match its tensors).
-Result<ModelWeights> bind_weights(const ModelConfig& config, const TensorSource& source);
+Result<ModelWeights> bind_weights(const ValidConfig& config, const TensorSource& source);
 
 }  // namespace mm

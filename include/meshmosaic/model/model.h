@@ -1,6 +1,7 @@
 // The engine's read-only model: config + weight views + derived constants. One Model can serve
 // any number of Sessions (per-generation state) at once; it is never modified after create().
 //
+//   MM_ASSIGN_OR_RETURN(ValidConfig config, ValidConfig::make(model_config));
 //   MM_ASSIGN_OR_RETURN(ModelWeights weights, bind_weights(config, source));
 //   MM_ASSIGN_OR_RETURN(Model model, Model::create(config, weights));
 //   MM_ASSIGN_OR_RETURN(Condition cond, encode_condition(model, points, n_points, n_threads));
@@ -20,9 +21,9 @@ namespace mm {
 
 class Model {
  public:
-  // Checks that this engine can run `config` (validate_config plus the engine's own limits) and
-  // precomputes the RoPE frequencies. `weights` must come from bind_weights(config, ...).
-  static Result<Model> create(const ModelConfig& config, ModelWeights weights);
+  // Precomputes the RoPE frequencies and the per-level strides. `weights` must come from
+  // bind_weights(config, ...) (an error if they were bound for another shape).
+  static Result<Model> create(const ValidConfig& config, ModelWeights weights);
 
   const ModelConfig& config() const { return config_; }
   const ModelWeights& weights() const { return weights_; }

@@ -1,7 +1,7 @@
 // Read-only access to a .mmw model file (weights-format/SPEC.md).
 //
 //   MM_ASSIGN_OR_RETURN(Weights w, Weights::open("model.mmw"));
-//   const ModelConfig& cfg = w.config();
+//   const ModelConfig& cfg = w.config();  // a ValidConfig, read as a ModelConfig
 //   MM_ASSIGN_OR_RETURN(TensorView wte, w.get("transformer.wte.weight", {cfg.decoder.vocab_size, cfg.decoder.n_embd}));
 //   const float* rows = wte.f32();  // (vocab, n_embd), points into the mapping
 //
@@ -66,7 +66,7 @@ class Weights {
   // aligned to 64 bytes so that tensor pointers are aligned. `name` is used in messages.
   static Result<Weights> from_buffer(const void* data, size_t size, const std::string& name);
 
-  const ModelConfig& config() const;
+  const ValidConfig& config() const;  // validated once, while the file was opened
   const std::string& path() const;
   uint64_t file_size() const;
   uint32_t version() const;

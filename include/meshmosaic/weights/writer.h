@@ -60,7 +60,7 @@ using TensorFill = std::function<void(const TensorSpec& spec, size_t index, floa
 
 // Writes a complete, valid model: every tensor of expected_tensors(config), in that order,
 // stored as storage_dtype(dtype, shape). `provenance_json` must be a JSON object.
-Status write_weights(const std::string& path, const ModelConfig& config, DType dtype,
+Status write_weights(const std::string& path, const ValidConfig& config, DType dtype,
                      const std::string& provenance_json, const TensorFill& fill);
 
 struct RandomInit {
