@@ -5,6 +5,7 @@
 #include <limits>
 #include <map>
 #include <queue>
+#include <set>
 
 #include "../up_axis.h"
 #include "shared.h"
@@ -102,33 +103,52 @@ void split_region(const FaceGraph& g, const std::vector<int32_t>& region, int32_
 }
 
 // Merges labels smaller than min_faces into the adjacent label sharing the longest edge, preferring
-// neighbours that stay within max_faces. Labels without neighbours stay as they are.
+// neighbours that stay within max_faces. Labels without neighbours stay as they are. In rounds:
+// a label changed in a round is not touched again until the next. A round looks only at the
+// small labels, and recomputes the shared edge lengths only of those next to a merge (summed in
+// face order, as a full recount would), so the cost follows the slivers, not the mesh.
 void merge_slivers(const FaceGraph& g, std::vector<int32_t>& labels, int min_faces, int max_faces) {
-  for (bool merged_any = true; merged_any;) {
-    merged_any = false;
-    std::map<int32_t, int64_t> size;
-    for (int32_t l : labels) ++size[l];
-    std::map<int32_t, std::map<int32_t, double>> shared;  // label -> neighbour label -> edge length
-    for (size_t f = 0; f < labels.size(); ++f) {
-      if (size[labels[f]] >= min_faces) continue;
-      for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k) {
-        const int32_t other = labels[g.links[k].face];
-        if (other != labels[f]) shared[labels[f]][other] += g.links[k].edge_length;
-      }
+  if (labels.empty()) return;
+  const size_t n_labels = static_cast<size_t>(*std::max_element(labels.begin(), labels.end())) + 1;
+  std::vector<int64_t> size(n_labels, 0);
+  std::vector<std::vector<int32_t>> members(n_labels);  // faces of each label
+  for (size_t f = 0; f < labels.size(); ++f) {
+    ++size[labels[f]];
+    members[labels[f]].push_back(static_cast<int32_t>(f));
+  }
+  std::set<int32_t> small, dirty;
+  for (size_t l = 0; l < n_labels; ++l)
+    if (size[l] > 0 && size[l] < min_faces) small.insert(static_cast<int32_t>(l));
+  dirty = small;
+  std::map<int32_t, std::map<int32_t, double>> shared;  // small label -> neighbour label -> edge length
+  for (;;) {
+    for (int32_t l : dirty) {
+      shared.erase(l);
+      if (!small.count(l)) continue;
+      std::vector<int32_t>& faces = members[l];
+      std::sort(faces.begin(), faces.end());
+      std::map<int32_t, double> lengths;
+      for (int32_t f : faces)
+        for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k) {
+          const int32_t other = labels[g.links[k].face];
+          if (other != l) lengths[other] += g.links[k].edge_length;
+        }
+      if (!lengths.empty()) shared.emplace(l, std::move(lengths));
     }
-    // Smallest slivers first; a label changed in this round is not touched again until the next.
+    dirty.clear();
+    // Smallest slivers first.
     std::vector<std::pair<int64_t, int32_t>> slivers;
     for (const auto& [l, neighbours] : shared) slivers.push_back({size[l], l});
     std::sort(slivers.begin(), slivers.end());
-    std::map<int32_t, int32_t> merged_into;
-    std::map<int32_t, bool> touched;
+    std::vector<std::pair<int32_t, int32_t>> merges;  // (sliver, target)
+    std::set<int32_t> touched;
     for (const auto& [sliver_size, sliver] : slivers) {
-      if (touched[sliver]) continue;
+      if (touched.count(sliver)) continue;
       int32_t target = -1;
       bool target_fits = false;
       double target_shared = -1;
       for (const auto& [l, length] : shared[sliver]) {
-        if (touched[l]) continue;
+        if (touched.count(l)) continue;
         const bool fits = size[l] + sliver_size <= max_faces;
         if ((fits && !target_fits) || (fits == target_fits && length > target_shared)) {
           target = l;
@@ -137,13 +157,22 @@ void merge_slivers(const FaceGraph& g, std::vector<int32_t>& labels, int min_fac
         }
       }
       if (target < 0) continue;
-      merged_into[sliver] = target;
-      touched[sliver] = touched[target] = true;
-      merged_any = true;
+      merges.push_back({sliver, target});
+      touched.insert(sliver);
+      touched.insert(target);
     }
-    for (int32_t& l : labels) {
-      auto it = merged_into.find(l);
-      if (it != merged_into.end()) l = it->second;
+    if (merges.empty()) return;
+    for (const auto& [sliver, target] : merges) {
+      for (const auto& [l, length] : shared[sliver]) dirty.insert(l);
+      dirty.insert(target);
+      for (int32_t f : members[sliver]) labels[f] = target;
+      members[target].insert(members[target].end(), members[sliver].begin(), members[sliver].end());
+      members[sliver].clear();
+      size[target] += size[sliver];
+      size[sliver] = 0;
+      small.erase(sliver);
+      shared.erase(sliver);
+      if (size[target] >= min_faces) small.erase(target);
     }
   }
 }
