@@ -10,6 +10,7 @@
 #include <functional>
 #include <vector>
 
+#include "../mesh/shapes.h"
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/tokenizer/tokenizer.h"
 
@@ -30,36 +31,6 @@ Timing time_it(int repeats, const std::function<void()>& fn) {
   }
   std::sort(t.begin(), t.end());
   return {t.front(), t[t.size() / 2]};
-}
-
-// A jittered torus, nu x nv quads split along random diagonals, faces shuffled.
-mm::Mesh torus(int nu, int nv, uint64_t seed) {
-  mm::Rng rng(seed);
-  mm::Mesh m;
-  const double pi = 3.14159265358979323846;
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const double a = 2 * pi * i / nu, b = 2 * pi * j / nv;
-      const double r = 0.3 * (1.0 + 0.02 * (rng.uniform() - 0.5));
-      m.vertices.emplace_back((0.6 + r * std::cos(b)) * std::cos(a), (0.6 + r * std::cos(b)) * std::sin(a),
-                              r * std::sin(b));
-    }
-  }
-  auto id = [&](int i, int j) { return static_cast<int32_t>((i % nu) * nv + (j % nv)); };
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const int32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
-      if (rng.below(2)) {
-        m.faces.push_back({a, b, c});
-        m.faces.push_back({a, c, d});
-      } else {
-        m.faces.push_back({a, b, d});
-        m.faces.push_back({b, c, d});
-      }
-    }
-  }
-  for (size_t i = m.faces.size(); i > 1; --i) std::swap(m.faces[i - 1], m.faces[rng.below(i)]);
-  return m;
 }
 
 // n separate triangles that all share vertex 0 (a vertex that is the centre of n fans).
@@ -86,7 +57,7 @@ void report(const char* what, size_t faces, const Timing& t) {
 
 int main(int argc, char** argv) {
   const int repeats = argc > 1 ? std::max(1, std::atoi(argv[1])) : 7;
-  const mm::Mesh mesh = torus(224, 224, 1);
+  const mm::Mesh mesh = mm::test_shapes::torus(224, 224, 1);
   std::printf("torus: %zu vertices, %zu faces; %d repeats\n", mesh.vertices.size(), mesh.faces.size(), repeats);
 
   auto tok = mm::tokenize(mesh);
