@@ -25,9 +25,26 @@ std::vector<PatchInfo> describe_patches(const Mesh& mesh, const std::vector<int3
       if (q != p) neighbours[p].insert(q);
     }
   }
+  // Patches meeting only at a corner share a seam vertex too: (vertex, patch) pairs grouped by vertex.
+  std::vector<std::pair<int32_t, int32_t>> vertex_patch;
+  vertex_patch.reserve(3 * labels.size());
+  for (size_t f = 0; f < labels.size(); ++f)
+    for (int32_t v : mesh.faces[f]) vertex_patch.emplace_back(v, labels[f]);
+  std::sort(vertex_patch.begin(), vertex_patch.end());
+  vertex_patch.erase(std::unique(vertex_patch.begin(), vertex_patch.end()), vertex_patch.end());
+  std::vector<std::set<int32_t>> touching(n_patches);
+  for (size_t i = 0; i < vertex_patch.size();) {
+    size_t j = i;
+    while (j < vertex_patch.size() && vertex_patch[j].first == vertex_patch[i].first) ++j;
+    for (size_t a = i; a < j; ++a)
+      for (size_t b = i; b < j; ++b)
+        if (a != b) touching[vertex_patch[a].second].insert(vertex_patch[b].second);
+    i = j;
+  }
   for (int32_t p = 0; p < n_patches; ++p) {
     if (area[p] > 0) patches[p].centroid /= area[p];
     patches[p].neighbours.assign(neighbours[p].begin(), neighbours[p].end());
+    patches[p].touching.assign(touching[p].begin(), touching[p].end());
   }
   return patches;
 }

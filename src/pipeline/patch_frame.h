@@ -128,13 +128,13 @@ inline PostprocessedMesh decode_patch_tokens(const std::vector<Token>& tokens, b
 }
 
 // Adds a decoded patch (`generated`, already mapped back to the shape frame) to the assembly.
-// Seams exist only with patches that share an input edge with this one: all their faces are
-// candidates, whatever the boundary condition selected.
+// Seams exist only with patches that share an input vertex with this one (an edge, or only a
+// corner): all their faces are candidates, whatever the boundary condition selected.
 inline AssembleReport assemble_patch(Assembler& assembler, const Mesh& generated, const PatchInfo& patch, int32_t id,
                                      const SimilarityTransform& to_local, const Vec3& displacement) {
   std::vector<int32_t> seam_faces;
   for (size_t f = 0; f < assembler.face_patch().size(); ++f)
-    if (std::binary_search(patch.neighbours.begin(), patch.neighbours.end(), assembler.face_patch()[f]))
+    if (std::binary_search(patch.touching.begin(), patch.touching.end(), assembler.face_patch()[f]))
       seam_faces.push_back(static_cast<int32_t>(f));
   const double grid_extent = 2.0 / vocab::quant_levels;  // one cell of [-1, 1] at 512 levels
   return assembler.add_patch(generated, id, seam_faces, grid_extent / to_local.scale, displacement);

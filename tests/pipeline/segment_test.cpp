@@ -189,6 +189,26 @@ TEST(PatchOrder, EveryPatchAfterAComponentsFirstTouchesAnEarlierOne) {
   }
 }
 
+TEST(PatchOrder, PatchesMeetingAtACornerTouchButAreNotNeighbours) {
+  // A 2 x 2 grid of squares, one patch each: diagonal squares share only the centre vertex.
+  Mesh mesh;
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) mesh.vertices.emplace_back(i, j, 0);
+  std::vector<int32_t> labels;
+  for (int j = 0; j < 2; ++j)
+    for (int i = 0; i < 2; ++i) {
+      const int32_t a = i + 3 * j;
+      mesh.faces.push_back({a, a + 1, a + 4});
+      mesh.faces.push_back({a, a + 4, a + 3});
+      labels.insert(labels.end(), 2, i + 2 * j);
+    }
+  const auto patches = describe_patches(mesh, labels, 4);
+  EXPECT_EQ(patches[0].neighbours, (std::vector<int32_t>{1, 2}));
+  EXPECT_EQ(patches[0].touching, (std::vector<int32_t>{1, 2, 3}));
+  EXPECT_EQ(patches[1].neighbours, (std::vector<int32_t>{0, 3}));
+  EXPECT_EQ(patches[1].touching, (std::vector<int32_t>{0, 2, 3}));
+}
+
 TEST(Boundary, NearestFirstWithinMarginAndCapped) {
   const Mesh mesh = load_clean("bunny.obj");
   SegmentOptions options;

@@ -13,6 +13,7 @@ struct PatchInfo {
   std::vector<int32_t> faces;       // input faces of the patch, ascending
   Vec3 centroid = Vec3::Zero();     // area-weighted centroid of those faces
   std::vector<int32_t> neighbours;  // patches sharing an edge with this one, ascending
+  std::vector<int32_t> touching;    // patches sharing a vertex with this one (seams), ascending
 };
 
 // Faces, centroids and adjacency of every patch (labels 0..n_patches-1).
