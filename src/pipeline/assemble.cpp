@@ -152,8 +152,11 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
 
   // Orientation vote: an edge shared with the assembled mesh agrees when it runs opposite to the
   // existing half-edge. Most disagreeing means the patch was generated with the other winding.
+  // A repeat of an assembled face does not vote (it is dropped below): its edges lie on that
+  // face's own half-edges, whichever way this patch is wound.
   int64_t agree = 0, disagree = 0;
-  for (const Face& t : patch.faces)
+  for (const Face& t : patch.faces) {
+    if (impl_->face_keys.count(sorted_triple(vertex_of[t[0]], vertex_of[t[1]], vertex_of[t[2]]))) continue;
     for (int k = 0; k < 3; ++k) {
       const int32_t a = vertex_of[t[k]], b = vertex_of[t[(k + 1) % 3]];
       if (a == b) continue;
@@ -162,6 +165,7 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
       const auto opposite = m.find_halfedge(m.vertex_handle(b), m.vertex_handle(a));
       if (opposite.is_valid() && !m.is_boundary(opposite)) ++agree;
     }
+  }
   report.flipped = disagree > agree;
 
   for (const Face& t : patch.faces) {
@@ -184,7 +188,9 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
         copies[k] = m.add_vertex(m.point(m.vertex_handle(c[k])));
         error_bound.push_back(error_bound[c[k]]);
       }
-      fh = m.add_face(copies[0], copies[1], copies[2]);
+      m.add_face(copies[0], copies[1], copies[2]);
+      // Later patches may merge into the copies: a face on them again is a duplicate too.
+      impl_->face_keys.insert(sorted_triple(copies[0].idx(), copies[1].idx(), copies[2].idx()));
       ++report.split_faces;
     }
     impl_->face_keys.insert(key);
@@ -197,11 +203,6 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
 Mesh Assembler::mesh() const {
   const HalfEdgeMesh& m = impl_->mesh;
   Mesh out;
-  out.vertices.reserve(m.n_vertices());
-  for (const auto vh : m.vertices()) {
-    const auto p = m.point(vh);
-    out.vertices.emplace_back(p[0], p[1], p[2]);
-  }
   out.faces.reserve(m.n_faces());
   for (const auto fh : m.faces()) {
     Face f;
@@ -209,6 +210,19 @@ Mesh Assembler::mesh() const {
     for (const auto vh : m.fv_range(fh)) f[k++] = vh.idx();
     out.faces.push_back(f);
   }
+  // Vertices of dropped faces, and corners a split face replaced by copies, may be used by no
+  // face: left out, the others keep their order.
+  std::vector<int32_t> index(m.n_vertices(), -1);
+  for (const Face& f : out.faces)
+    for (int32_t v : f) index[v] = 0;
+  for (const auto vh : m.vertices()) {
+    if (index[vh.idx()] < 0) continue;
+    index[vh.idx()] = static_cast<int32_t>(out.vertices.size());
+    const auto p = m.point(vh);
+    out.vertices.emplace_back(p[0], p[1], p[2]);
+  }
+  for (Face& f : out.faces)
+    for (int32_t& v : f) v = index[v];
   return out;
 }
 

@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <unordered_set>
 
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
@@ -78,31 +77,6 @@ Rgb patch_color(int32_t patch) {
   // Bright, distinct colours: each channel in [64, 255].
   return {static_cast<uint8_t>(64 + (h & 0xff) % 192), static_cast<uint8_t>(64 + ((h >> 8) & 0xff) % 192),
           static_cast<uint8_t>(64 + ((h >> 16) & 0xff) % 192)};
-}
-
-// Drops faces with a repeated corner or zero area and repeated faces (any winding), then
-// unreferenced vertices; `face_patch` follows the faces.
-void final_cleanup(Mesh& mesh, std::vector<int32_t>& face_patch) {
-  struct TripleHash {
-    size_t operator()(const std::array<int32_t, 3>& t) const {
-      return mix64(static_cast<uint64_t>(t[0]) * 0x100000001b3ULL ^ static_cast<uint64_t>(t[1]) << 21 ^
-                   static_cast<uint64_t>(t[2]));
-    }
-  };
-  std::unordered_set<std::array<int32_t, 3>, TripleHash> seen;
-  size_t kept = 0;
-  for (size_t f = 0; f < mesh.faces.size(); ++f) {
-    const Face& t = mesh.faces[f];
-    if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || face_cross(mesh, f).squaredNorm() == 0.0) continue;
-    std::array<int32_t, 3> key = t;
-    std::sort(key.begin(), key.end());
-    if (!seen.insert(key).second) continue;
-    face_patch[kept] = face_patch[f];
-    mesh.faces[kept++] = t;
-  }
-  mesh.faces.resize(kept);
-  face_patch.resize(kept);
-  clean_mesh(mesh);  // only unreferenced vertices are left to drop
 }
 
 void print_progress(const RunOptions& o, size_t done, size_t total, const PatchReport& p, double elapsed,
@@ -329,9 +303,8 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
 
   // ---- clean-up, orientation, back to the input frame, write ----
   stage = Clock::now();
-  Mesh out = assembler.mesh();
-  std::vector<int32_t> face_patch = assembler.face_patch();
-  final_cleanup(out, face_patch);
+  Mesh out = assembler.mesh();  // assembly dropped faces with a repeated corner and repeated faces
+  const std::vector<int32_t>& face_patch = assembler.face_patch();
   if (out.faces.empty()) return model_error(o.input_path + ": no patch produced any face; nothing to write");
   fix_orientation(out);
   invert_transform(out, to_shape);

@@ -41,7 +41,10 @@ class Assembler {
                            double cell_size, const Vec3& translation);
 
   size_t n_faces() const;
-  // The assembled mesh, faces in insertion order; face_patch()[f] is the patch of face f.
+  // The assembled mesh, faces in insertion order; face_patch()[f] is the patch of face f. No face
+  // has a repeated corner and no two faces the same corners; faces of zero area are kept (a
+  // sliver flattened by quantization still closes the surface). Vertices no face uses are left
+  // out, the others keep their order.
   Mesh mesh() const;
   const std::vector<int32_t>& face_patch() const { return face_patch_; }
 
