@@ -1,8 +1,10 @@
 // Shared helpers for the mesh tests.
 #pragma once
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -46,6 +48,17 @@ inline Mesh tetrahedron() {
   m.vertices = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, 0, 1)};
   m.faces = {{0, 2, 1}, {0, 1, 3}, {0, 3, 2}, {1, 2, 3}};
   return m;
+}
+
+// Faces whose corners (in any order) an earlier face already has.
+inline size_t count_duplicate_faces(const Mesh& m) {
+  std::set<std::array<int32_t, 3>> seen;
+  size_t duplicates = 0;
+  for (Face f : m.faces) {
+    std::sort(f.begin(), f.end());
+    duplicates += !seen.insert(f).second;
+  }
+  return duplicates;
 }
 
 }  // namespace mm::testing_util

@@ -6,8 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <set>
 
+#include "../mesh/test_util.h"
 #include "meshmosaic/mesh/preprocess.h"
 
 namespace mm {
@@ -38,16 +38,6 @@ std::vector<std::array<Vec3, 3>> faces_of_patch(const Assembler& assembler, int3
 
 bool has_vertex_at(const Mesh& m, const Vec3& p) {
   return std::any_of(m.vertices.begin(), m.vertices.end(), [&](const Vec3& v) { return (v - p).norm() < 1e-12; });
-}
-
-size_t repeated_triples(const Mesh& m) {
-  std::set<std::array<int32_t, 3>> seen;
-  size_t repeated = 0;
-  for (Face f : m.faces) {
-    std::sort(f.begin(), f.end());
-    repeated += !seen.insert(f).second;
-  }
-  return repeated;
 }
 
 // The second square is lifted off the plane by `lift` (its left corners are its seam with the
@@ -212,7 +202,7 @@ TEST(Assembler, RepeatedFacesAreDropped) {
     EXPECT_EQ(r.split_faces, 0u);
     const Mesh m = assembler.mesh();
     EXPECT_EQ(m.n_faces(), 3u);
-    EXPECT_EQ(repeated_triples(m), 0u);
+    EXPECT_EQ(testing_util::count_duplicate_faces(m), 0u);
     EXPECT_EQ(edge_stats(m).boundary_edges, 5u);
   }
 }
@@ -302,7 +292,7 @@ TEST(Assembler, FaceOnSplitCopiesIsAFaceToo) {
   EXPECT_EQ(r.merged_vertices, 3u);
   EXPECT_EQ(r.duplicate_faces, 1u);
   EXPECT_EQ(r.added_faces, 0u);
-  EXPECT_EQ(repeated_triples(assembler.mesh()), 0u);
+  EXPECT_EQ(testing_util::count_duplicate_faces(assembler.mesh()), 0u);
 }
 
 }  // namespace

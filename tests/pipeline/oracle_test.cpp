@@ -25,16 +25,6 @@ struct MeshCase {
 const MeshCase kMeshes[] = {{"spot.obj", true},     {"spot_quads.obj", true}, {"bunny.obj", true},
                             {"boat.obj", true},     {"teapot.obj", false},    {"suzanne.obj", false}};
 
-size_t count_duplicate_faces(const Mesh& m) {
-  std::set<std::array<int32_t, 3>> seen;
-  size_t duplicates = 0;
-  for (Face f : m.faces) {
-    std::sort(f.begin(), f.end());
-    duplicates += !seen.insert(f).second;
-  }
-  return duplicates;
-}
-
 TEST(Oracle, GivesBackTheInputWithClosedSeams) {
   testing_util::TempDir dir;
   for (const MeshCase& mc : kMeshes) {
@@ -60,7 +50,7 @@ TEST(Oracle, GivesBackTheInputWithClosedSeams) {
       ASSERT_TRUE(report.ok()) << what << ": " << report.status().message();
       auto out = read_mesh(o.output_path);
       ASSERT_TRUE(out.ok()) << what;
-      EXPECT_EQ(count_duplicate_faces(*out), 0u) << what;
+      EXPECT_EQ(testing_util::count_duplicate_faces(*out), 0u) << what;
       const EdgeStats edges = edge_stats(*out);
       EXPECT_EQ(edges.non_manifold_edges, 0u) << what;
       if (mc.closed) {
