@@ -157,12 +157,12 @@ inline PostprocessedMesh decode_patch_tokens(const std::vector<Token>& tokens, b
 }
 
 // Adds a decoded patch (`generated`, already mapped back to the shape frame) to the assembly.
-// Seams exist only with patches that share an input edge with this one: all their faces are
-// candidates, whatever the boundary condition selected.
+// Seams exist only with patches that share an input vertex with this one (an edge, or only a
+// corner): all their faces are candidates, whatever the boundary condition selected.
 inline AssembleReport assemble_patch(Assembler& assembler, const Mesh& generated, const PatchInfo& patch, int32_t id,
                                      const SimilarityTransform& to_local, const Vec3& displacement) {
   std::vector<int32_t> seam_faces;
-  for (int32_t neighbour : patch.neighbours) {
+  for (int32_t neighbour : patch.touching) {
     const std::vector<int32_t>& faces = assembler.faces_of_patch(neighbour);
     seam_faces.insert(seam_faces.end(), faces.begin(), faces.end());
   }

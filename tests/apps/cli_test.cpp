@@ -9,7 +9,7 @@
 #include <filesystem>
 #include <thread>
 
-#include "../mesh/large_meshes.h"
+#include "../mesh/shapes.h"
 #include "../mesh/test_util.h"
 #include <nlohmann/json.hpp>
 
@@ -464,7 +464,7 @@ TEST(MeshmosaicCli, InterruptOfALargeRunWritesNothing) {
   auto spot = read_mesh(testing_util::data_path("spot.obj"));
   ASSERT_TRUE(spot.ok());
   Mesh big = *spot;
-  for (int i = 0; i < 4; ++i) big = testing_util::subdivide(big);
+  for (int i = 0; i < 4; ++i) big = test_shapes::subdivide(big);
   ASSERT_EQ(big.n_faces(), 1499136u);
   const std::string input = dir.file("big.ply"), labels = dir.file("labels.txt");
   ASSERT_TRUE(write_mesh(input, big).ok());

@@ -27,7 +27,7 @@
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/pipeline/run.h"
-#include "../mesh/large_meshes.h"
+#include "../mesh/shapes.h"
 
 extern char** environ;
 
@@ -116,10 +116,10 @@ int main(int argc, char** argv) {
     for (const std::string& size_text : split(sizes)) {
       const size_t target = std::strtoull(size_text.c_str(), nullptr, 10);
       if (shape == "spot") {
-        while (mesh.faces.size() * 4 <= target * 5 / 4 && mesh.faces.size() < target) mesh = mm::testing_util::subdivide(mesh);
+        while (mesh.faces.size() * 4 <= target * 5 / 4 && mesh.faces.size() < target) mesh = mm::test_shapes::subdivide(mesh);
         if (mesh.faces.size() * 2 < target) continue;  // spot has no input of about this size
       } else if (shape == "sphere") {
-        mesh = mm::testing_util::noisy_sphere(target);
+        mesh = mm::test_shapes::noisy_sphere(target);
       } else {
         std::fprintf(stderr, "bench_pipeline: unknown shape %s\n", shape.c_str());
         return 1;
