@@ -154,7 +154,6 @@ TEST(OracleClosed, ClosedInputsComeBackClosedWithEveryFace) {
       o.segment = run.segment;
       o.patch_faces = run.patch_faces;
       o.seed = run.seed;
-      o.quiet = true;
       auto report = run_meshmosaic(o);
       const std::string what = shape.name + ", --segment " + run.segment + " --patch-faces " +
                                std::to_string(run.patch_faces) + " --seed " + std::to_string(run.seed);
@@ -182,7 +181,6 @@ TEST(OracleClosed, SliverFlattenedByQuantizationIsKept) {
   o.write_output = false;
   o.oracle = true;
   o.segment = "none";
-  o.quiet = true;
   auto report = run_meshmosaic(o);
   ASSERT_TRUE(report.ok()) << report.status().message();
   ASSERT_EQ(report->patches.size(), 1u);
