@@ -5,7 +5,7 @@
 //
 // Inputs: spot (tests/data) subdivided until it reaches each size (93,696 / 374,784 / 1,499,136
 // faces: midpoint subdivision quadruples the faces), and a noisy scan-like sphere of about each
-// size (bumps plus per-vertex jitter, poles as fans). Every input runs in a child process of its
+// size (a cube's sides as grids pushed out to the sphere, bumps plus per-vertex jitter). Every input runs in a child process of its
 // own, so its peak RSS is its own (`--run FILE` is that child).
 #include <fcntl.h>
 #include <spawn.h>

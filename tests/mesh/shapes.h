@@ -2,6 +2,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 
@@ -62,36 +63,45 @@ inline Mesh torus(int nu, int nv, uint64_t seed) {
   return m;
 }
 
-// A closed UV sphere of about `faces` faces (n_lon^2), radius 1 with low bumps and a jitter of
-// 0.2 % per vertex, as a scan of a round object would give.
+// A closed sphere of about `faces` faces (12 n^2: a cube's six sides as n x n grids, pushed out
+// to the sphere, so triangles are alike everywhere as a scanner's are), radius 1 with low bumps
+// and a jitter of 0.2 % per vertex.
 inline Mesh noisy_sphere(size_t faces) {
-  const int n_lon = std::max(8, static_cast<int>(std::lround(std::sqrt(double(faces)))));
-  const int n_lat = n_lon / 2 + 1;  // rings of vertices, poles included
+  const int n = std::max(2, static_cast<int>(std::lround(std::sqrt(double(faces) / 12.0))));
   Mesh m;
-  const auto radius = [](double theta, double phi, uint64_t id) {
-    const double jitter = double(mix64(id) >> 11) * 0x1.0p-53 * 2 - 1;
-    return 1.0 + 0.03 * std::sin(5 * theta) * std::cos(3 * phi) + 0.002 * jitter;
+  std::map<std::array<int, 3>, int32_t> index;  // lattice point on the cube's surface -> vertex
+  const auto vertex = [&](std::array<int, 3> p) {
+    const auto [it, added] = index.try_emplace(p, static_cast<int32_t>(m.vertices.size()));
+    if (added) {
+      const Vec3 d = Vec3(2.0 * p[0] / n - 1, 2.0 * p[1] / n - 1, 2.0 * p[2] / n - 1).normalized();
+      const double theta = std::acos(std::clamp(d.y(), -1.0, 1.0)), phi = std::atan2(d.z(), d.x());
+      const double jitter = double(mix64(m.vertices.size()) >> 11) * 0x1.0p-53 * 2 - 1;
+      m.vertices.push_back(d * (1.0 + 0.03 * std::sin(5 * theta) * std::cos(3 * phi) + 0.002 * jitter));
+    }
+    return it->second;
   };
-  m.vertices.emplace_back(0, radius(0, 0, 0), 0);  // north pole
-  for (int i = 1; i < n_lat - 1; ++i) {
-    const double theta = M_PI * i / (n_lat - 1);
-    for (int j = 0; j < n_lon; ++j) {
-      const double phi = 2 * M_PI * j / n_lon;
-      const double r = radius(theta, phi, m.vertices.size());
-      m.vertices.emplace_back(r * std::sin(theta) * std::cos(phi), r * std::cos(theta), r * std::sin(theta) * std::sin(phi));
+  for (int axis = 0; axis < 3; ++axis)
+    for (int side : {0, n}) {
+      const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+      const auto at = [&](int i, int j) {
+        std::array<int, 3> p{};
+        p[axis] = side;
+        p[u] = i;
+        p[v] = j;
+        return vertex(p);
+      };
+      for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+          const int32_t a = at(i, j), b = at(i + 1, j), c = at(i + 1, j + 1), d = at(i, j + 1);
+          if (side == n) {  // e_u x e_v = e_axis: counter-clockwise seen from outside
+            m.faces.push_back({a, b, c});
+            m.faces.push_back({a, c, d});
+          } else {
+            m.faces.push_back({a, c, b});
+            m.faces.push_back({a, d, c});
+          }
+        }
     }
-  }
-  m.vertices.emplace_back(0, -radius(M_PI, 0, m.vertices.size()), 0);  // south pole
-  const int32_t south = static_cast<int32_t>(m.vertices.size() - 1);
-  const auto ring = [n_lon](int i, int j) { return 1 + (i - 1) * n_lon + (j % n_lon); };
-  for (int j = 0; j < n_lon; ++j) m.faces.push_back({0, ring(1, j + 1), ring(1, j)});
-  for (int i = 1; i < n_lat - 2; ++i)
-    for (int j = 0; j < n_lon; ++j) {
-      m.faces.push_back({ring(i, j), ring(i, j + 1), ring(i + 1, j)});
-      m.faces.push_back({ring(i, j + 1), ring(i + 1, j + 1), ring(i + 1, j)});
-    }
-  for (int j = 0; j < n_lon; ++j) m.faces.push_back({south, ring(n_lat - 2, j), ring(n_lat - 2, j + 1)});
   return m;
 }
-
 }  // namespace mm::test_shapes
