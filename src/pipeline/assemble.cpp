@@ -185,7 +185,8 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
       // Non-manifold here: keep the face on its own copies of the corners.
       HalfEdgeMesh::VertexHandle copies[3];
       for (int k = 0; k < 3; ++k) {
-        copies[k] = m.add_vertex(m.point(m.vertex_handle(c[k])));
+        const HalfEdgeMesh::Point p = m.point(m.vertex_handle(c[k]));  // a copy: add_vertex may reallocate
+        copies[k] = m.add_vertex(p);
         error_bound.push_back(error_bound[c[k]]);
       }
       m.add_face(copies[0], copies[1], copies[2]);
