@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 
 #include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/core/random.h"
