@@ -207,7 +207,7 @@ AssembleReport Assembler::add_patch(const Mesh& patch, int32_t patch_id, const s
         copies[k] = m.add_vertex(p);
         error_bound.push_back(error_bound[c[k]]);
       }
-      m.add_face(copies[0], copies[1], copies[2]);
+      fh = m.add_face(copies[0], copies[1], copies[2]);  // fresh corners: always accepted
       // Later patches may merge into the copies: a face on them again is a duplicate too.
       impl_->face_keys.insert(sorted_triple(copies[0].idx(), copies[1].idx(), copies[2].idx()));
       ++report.split_faces;
