@@ -2,11 +2,13 @@
 // model) on large inputs, with wall time and peak resident memory per stage.
 //
 //   bench_pipeline [--threads N] [--shapes spot,sphere] [--sizes 100000,400000,1500000,3000000]
+//                  [--keep-inputs DIR]
 //
 // Inputs: spot (tests/data) subdivided until it reaches each size (93,696 / 374,784 / 1,499,136
 // faces: midpoint subdivision quadruples the faces), and a noisy scan-like sphere of about each
 // size (a cube's sides as grids pushed out to the sphere, bumps plus per-vertex jitter). Every input runs in a child process of its
-// own, so its peak RSS is its own (`--run FILE` is that child).
+// own, so its peak RSS is its own (`--run FILE` is that child). `--keep-inputs DIR` leaves the inputs
+// there as SHAPE_FACES.ply, to profile one run (`bench_pipeline --run FILE --out OUT.ply`).
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -87,7 +89,7 @@ int spawn_child(const std::string& self, const std::vector<std::string>& args, c
 
 int main(int argc, char** argv) {
   int threads = 2;
-  std::string shapes = "spot,sphere", sizes = "100000,400000,1500000,3000000", run_input, run_output;
+  std::string shapes = "spot,sphere", sizes = "100000,400000,1500000,3000000", run_input, run_output, keep_inputs;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string key = argv[i], value = argv[i + 1];
     if (key == "--threads") threads = std::atoi(value.c_str());
@@ -95,6 +97,7 @@ int main(int argc, char** argv) {
     else if (key == "--sizes") sizes = value;
     else if (key == "--run") run_input = value;
     else if (key == "--out") run_output = value;
+    else if (key == "--keep-inputs") keep_inputs = value;
     else {
       std::fprintf(stderr, "bench_pipeline: unknown option %s\n", key.c_str());
       return 1;
@@ -124,7 +127,10 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "bench_pipeline: unknown shape %s\n", shape.c_str());
         return 1;
       }
-      const std::string input = (dir / "in.ply").string(), output = (dir / "out.ply").string(),
+      const std::string input =
+                            keep_inputs.empty()
+                                ? (dir / "in.ply").string()
+                                : (std::filesystem::path(keep_inputs) / (shape + "_" + std::to_string(mesh.faces.size()) + ".ply")).string(), output = (dir / "out.ply").string(),
                         result = (dir / "result.json").string();
       if (!mm::write_mesh(input, mesh).ok()) return 1;
       const int rc = spawn_child(self, {"--run", input, "--out", output, "--threads", std::to_string(threads)}, result);

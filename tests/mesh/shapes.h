@@ -65,7 +65,8 @@ inline Mesh torus(int nu, int nv, uint64_t seed) {
 
 // A closed sphere of about `faces` faces (12 n^2: a cube's six sides as n x n grids, pushed out
 // to the sphere, so triangles are alike everywhere as a scanner's are), radius 1 with low bumps
-// and a jitter of 0.2 % per vertex.
+// and a jitter per vertex of about a third of an edge (0.2 % of the radius at 1.5M faces): noise in
+// proportion to the triangles, so every size is the same kind of scan.
 inline Mesh noisy_sphere(size_t faces) {
   const int n = std::max(2, static_cast<int>(std::lround(std::sqrt(double(faces) / 12.0))));
   Mesh m;
@@ -76,7 +77,7 @@ inline Mesh noisy_sphere(size_t faces) {
       const Vec3 d = Vec3(2.0 * p[0] / n - 1, 2.0 * p[1] / n - 1, 2.0 * p[2] / n - 1).normalized();
       const double theta = std::acos(std::clamp(d.y(), -1.0, 1.0)), phi = std::atan2(d.z(), d.x());
       const double jitter = double(mix64(m.vertices.size()) >> 11) * 0x1.0p-53 * 2 - 1;
-      m.vertices.push_back(d * (1.0 + 0.03 * std::sin(5 * theta) * std::cos(3 * phi) + 0.002 * jitter));
+      m.vertices.push_back(d * (1.0 + 0.03 * std::sin(5 * theta) * std::cos(3 * phi) + 0.7 / n * jitter));
     }
     return it->second;
   };

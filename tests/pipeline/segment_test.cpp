@@ -5,6 +5,7 @@
 #include <map>
 #include <set>
 
+#include "../mesh/shapes.h"
 #include "../mesh/test_util.h"
 #include "meshmosaic/mesh/geometry.h"
 #include "meshmosaic/mesh/io.h"
@@ -163,6 +164,34 @@ TEST(Segmentation, InvariantsOnEveryTestMesh) {
       }
     }
   }
+}
+
+// Slivers merge into a neighbour until none is left: a patch below the minimum size has no other
+// patch across any of its edges. The noisy sphere breaks into many small crease regions around
+// each large one, which a large region must take in one after the other.
+TEST(Segmentation, AutoLeavesNoSliverBesideAnotherPatch) {
+  std::vector<std::pair<std::string, Mesh>> meshes;
+  for (const char* name : kMeshes) meshes.emplace_back(name, load_clean(name));
+  meshes.emplace_back("noisy sphere", test_shapes::noisy_sphere(20000));
+  for (const auto& [name, mesh] : meshes)
+    for (int patch_faces : {300, 2000}) {
+      SegmentOptions options;
+      options.patch_faces = patch_faces;
+      const int min_faces = std::max(8, patch_faces / 20);
+      const std::vector<int32_t> labels = labels_of(mesh, options, 1);
+      ASSERT_EQ(labels.size(), mesh.n_faces());
+      std::map<int32_t, int> size;
+      for (int32_t l : labels) ++size[l];
+      const FaceGraph g = build_face_graph(mesh);
+      for (size_t f = 0; f < labels.size(); ++f)
+        for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k) {
+          const int32_t other = labels[g.links[k].face];
+          if (other != labels[f]) {
+            ASSERT_GE(size[labels[f]], min_faces) << name << " " << patch_faces << ": patch " << labels[f]
+                                                  << " borders patch " << other;
+          }
+        }
+    }
 }
 
 TEST(Segmentation, AutoFollowsCreasesOnACube) {

@@ -5,7 +5,7 @@
 #include <limits>
 #include <map>
 #include <queue>
-#include <set>
+#include <unordered_map>
 
 #include "../up_axis.h"
 #include "shared.h"
@@ -103,77 +103,76 @@ void split_region(const FaceGraph& g, const std::vector<int32_t>& region, int32_
 }
 
 // Merges labels smaller than min_faces into the adjacent label sharing the longest edge, preferring
-// neighbours that stay within max_faces. Labels without neighbours stay as they are. In rounds:
-// a label changed in a round is not touched again until the next. A round looks only at the
-// small labels, and recomputes the shared edge lengths only of those next to a merge (summed in
-// face order, as a full recount would), so the cost follows the slivers, not the mesh.
+// neighbours that stay within max_faces (ties: the lower label). Smallest label first (ties: the
+// lower label), one merge at a time, so a region may take in any number of slivers. Labels without
+// neighbours stay as they are. Only small labels keep their faces and shared edge lengths, updated
+// at each merge, so the cost follows the slivers, not the mesh.
 void merge_slivers(const FaceGraph& g, std::vector<int32_t>& labels, int min_faces, int max_faces) {
   if (labels.empty()) return;
   const size_t n_labels = static_cast<size_t>(*std::max_element(labels.begin(), labels.end())) + 1;
   std::vector<int64_t> size(n_labels, 0);
-  std::vector<std::vector<int32_t>> members(n_labels);  // faces of each label
+  for (int32_t l : labels) ++size[l];
+  struct Small {
+    std::vector<int32_t> faces;
+    std::map<int32_t, double> shared;  // neighbour label -> length of the edges between them
+  };
+  std::unordered_map<int32_t, Small> small;
   for (size_t f = 0; f < labels.size(); ++f) {
-    ++size[labels[f]];
-    members[labels[f]].push_back(static_cast<int32_t>(f));
+    const int32_t l = labels[f];
+    if (size[l] >= min_faces) continue;
+    Small& s = small[l];
+    s.faces.push_back(static_cast<int32_t>(f));
+    for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k) {
+      const int32_t other = labels[g.links[k].face];
+      if (other != l) s.shared[other] += g.links[k].edge_length;
+    }
   }
-  std::set<int32_t> small, dirty;
-  for (size_t l = 0; l < n_labels; ++l)
-    if (size[l] > 0 && size[l] < min_faces) small.insert(static_cast<int32_t>(l));
-  dirty = small;
-  std::map<int32_t, std::map<int32_t, double>> shared;  // small label -> neighbour label -> edge length
-  for (;;) {
-    for (int32_t l : dirty) {
-      shared.erase(l);
-      if (!small.count(l)) continue;
-      std::vector<int32_t>& faces = members[l];
-      std::sort(faces.begin(), faces.end());
-      std::map<int32_t, double> lengths;
-      for (int32_t f : faces)
-        for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k) {
-          const int32_t other = labels[g.links[k].face];
-          if (other != l) lengths[other] += g.links[k].edge_length;
-        }
-      if (!lengths.empty()) shared.emplace(l, std::move(lengths));
-    }
-    dirty.clear();
-    // Smallest slivers first.
-    std::vector<std::pair<int64_t, int32_t>> slivers;
-    for (const auto& [l, neighbours] : shared) slivers.push_back({size[l], l});
-    std::sort(slivers.begin(), slivers.end());
-    std::vector<std::pair<int32_t, int32_t>> merges;  // (sliver, target)
-    std::set<int32_t> touched;
-    for (const auto& [sliver_size, sliver] : slivers) {
-      if (touched.count(sliver)) continue;
-      int32_t target = -1;
-      bool target_fits = false;
-      double target_shared = -1;
-      for (const auto& [l, length] : shared[sliver]) {
-        if (touched.count(l)) continue;
-        const bool fits = size[l] + sliver_size <= max_faces;
-        if ((fits && !target_fits) || (fits == target_fits && length > target_shared)) {
-          target = l;
-          target_fits = fits;
-          target_shared = length;
-        }
+  using Item = std::pair<int64_t, int32_t>;  // (size, label)
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+  for (const auto& [l, s] : small) queue.push({size[l], l});
+  while (!queue.empty()) {
+    const auto [sliver_size, sliver] = queue.top();
+    queue.pop();
+    const auto it = small.find(sliver);
+    if (it == small.end() || size[sliver] != sliver_size || it->second.shared.empty()) continue;
+    Small sliver_state = std::move(it->second);
+    small.erase(it);
+    int32_t target = -1;
+    bool target_fits = false;
+    double target_shared = -1;
+    for (const auto& [l, length] : sliver_state.shared) {
+      const bool fits = size[l] + sliver_size <= max_faces;
+      if ((fits && !target_fits) || (fits == target_fits && length > target_shared)) {
+        target = l;
+        target_fits = fits;
+        target_shared = length;
       }
-      if (target < 0) continue;
-      merges.push_back({sliver, target});
-      touched.insert(sliver);
-      touched.insert(target);
     }
-    if (merges.empty()) return;
-    for (const auto& [sliver, target] : merges) {
-      for (const auto& [l, length] : shared[sliver]) dirty.insert(l);
-      dirty.insert(target);
-      for (int32_t f : members[sliver]) labels[f] = target;
-      members[target].insert(members[target].end(), members[sliver].begin(), members[sliver].end());
-      members[sliver].clear();
-      size[target] += size[sliver];
-      size[sliver] = 0;
-      small.erase(sliver);
-      shared.erase(sliver);
-      if (size[target] >= min_faces) small.erase(target);
+    for (int32_t f : sliver_state.faces) labels[f] = target;
+    size[target] += sliver_size;
+    size[sliver] = 0;
+    // Small neighbours now border the target where they bordered the sliver.
+    for (const auto& [l, length] : sliver_state.shared) {
+      if (l == target) continue;
+      const auto neighbour = small.find(l);
+      if (neighbour == small.end()) continue;
+      auto& shared = neighbour->second.shared;
+      const auto entry = shared.find(sliver);
+      shared[target] += entry->second;
+      shared.erase(entry);
     }
+    const auto target_it = small.find(target);
+    if (target_it == small.end()) continue;
+    if (size[target] >= min_faces) {
+      small.erase(target_it);
+      continue;
+    }
+    Small& t = target_it->second;
+    t.faces.insert(t.faces.end(), sliver_state.faces.begin(), sliver_state.faces.end());
+    t.shared.erase(sliver);
+    for (const auto& [l, length] : sliver_state.shared)
+      if (l != target) t.shared[l] += length;
+    queue.push({size[target], target});
   }
 }
 
