@@ -108,8 +108,17 @@ Result<Segmentation> segment_shape(const RunOptions& o, const Shape& shape, cons
     std::error_code ec;
     std::filesystem::create_directories(o.dump_dir, ec);
     if (ec) return input_error(o.dump_dir + ": cannot create the dump directory: " + ec.message());
+    // One label per face of the input file, as `--segment labels:` reads them: a face that cleaning
+    // dropped takes the label of the kept face before it (it is dropped again when read back).
+    std::vector<int32_t> per_input_face(shape.cleaned.n_input_faces, -1);
+    for (size_t f = 0; f < segmentation.labels.size(); ++f) per_input_face[shape.cleaned.input_face[f]] = segmentation.labels[f];
     std::string labels_text;
-    for (int32_t l : segmentation.labels) labels_text += std::to_string(l) + "\n";
+    int32_t previous = 0;
+    for (int32_t& l : per_input_face) {
+      if (l < 0) l = previous;
+      previous = l;
+      labels_text += std::to_string(l) + "\n";
+    }
     MM_RETURN_IF_ERROR(write_file_atomically(o.dump_dir + "/labels.txt", labels_text));
   }
   return segmentation;

@@ -272,9 +272,21 @@ TEST(Pipeline, LabelsCountTheInputFilesFaces) {
   o.dump_dir = dir.file("dump");
   auto report = run_meshmosaic(o);
   ASSERT_TRUE(report.ok()) << report.status().message();
+  // The dump has a line per face of the file too (a dropped face takes the label of the face
+  // before it), so it reads back as the same patches.
   std::string dumped;
-  for (int32_t l : expected) dumped += std::to_string(l) + "\n";
+  for (size_t f = 0, kept = 0; f < boat->n_faces(); ++f) {
+    if (f % 9 == 4) dumped += std::to_string(expected[kept - 1]) + "\n";
+    dumped += std::to_string(expected[kept++]) + "\n";
+  }
   EXPECT_EQ(testing_util::read_bytes(dir.file("dump/labels.txt")), dumped);
+  const std::string first_output = testing_util::read_bytes(o.output_path);
+  std::filesystem::rename(dir.file("dump/labels.txt"), dir.file("dumped.txt"));
+  o.segment = "labels:" + dir.file("dumped.txt");
+  auto again = run_meshmosaic(o);
+  ASSERT_TRUE(again.ok()) << again.status().message();
+  EXPECT_EQ(testing_util::read_bytes(dir.file("dump/labels.txt")), dumped);
+  EXPECT_EQ(testing_util::read_bytes(o.output_path), first_output);
   // One label too few for the file's faces (though as many as the cleaned mesh has).
   testing_util::write_bytes(dir.file("short.txt"), labels.substr(labels.find('\n') + 1));
   o.segment = "labels:" + dir.file("short.txt");
