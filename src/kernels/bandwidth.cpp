@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <memory>
 #include <new>
 
@@ -110,6 +111,67 @@ double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, 
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     sink = sink + int32_t(total);
     best = std::max(best, double(n) * sizeof(float) / dt);
+  }
+  return best;
+}
+
+namespace {
+
+// `iterations` steps of 12 independent FMA chains (enough to cover the FMA latency on two
+// pipes); returns a value that depends on all of them, so nothing is optimised away.
+MM_TARGET_AVX512 float fma_chains_avx512(int64_t iterations) {
+  __m512 a[12];
+  for (int i = 0; i < 12; ++i) a[i] = _mm512_set1_ps(0.001f * float(i));
+  const __m512 m = _mm512_set1_ps(0.999999f), c = _mm512_set1_ps(1e-7f);
+  for (int64_t it = 0; it < iterations; ++it)
+    for (int i = 0; i < 12; ++i) a[i] = _mm512_fmadd_ps(a[i], m, c);
+  __m512 s = a[0];
+  for (int i = 1; i < 12; ++i) s = _mm512_add_ps(s, a[i]);
+  return _mm512_reduce_add_ps(s);
+}
+
+MM_TARGET_AVX2 float fma_chains_avx2(int64_t iterations) {
+  __m256 a[12];
+  for (int i = 0; i < 12; ++i) a[i] = _mm256_set1_ps(0.001f * float(i));
+  const __m256 m = _mm256_set1_ps(0.999999f), c = _mm256_set1_ps(1e-7f);
+  for (int64_t it = 0; it < iterations; ++it)
+    for (int i = 0; i < 12; ++i) a[i] = _mm256_fmadd_ps(a[i], m, c);
+  __m256 s = a[0];
+  for (int i = 1; i < 12; ++i) s = _mm256_add_ps(s, a[i]);
+  return detail::hsum256(s);
+}
+
+}  // namespace
+
+double measure_fma_rate(int n_threads, int reps) {
+  const Isa isa = active_isa();
+  const int lanes = isa == Isa::avx512 ? 16 : isa == Isa::avx2 ? 8 : 1;
+  constexpr int64_t kIterations = int64_t(1) << 23;
+  const int nt = std::max(1, n_threads);
+  double best = 0.0;
+  volatile float sink = 0.0f;
+  for (int r = 0; r < std::max(1, reps); ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+#pragma omp parallel num_threads(nt)
+    {
+      float v = 0.0f;
+      if (isa == Isa::avx512) {
+        v = fma_chains_avx512(kIterations);
+      } else if (isa == Isa::avx2) {
+        v = fma_chains_avx2(kIterations);
+      } else {
+        float a[12];
+        for (int i = 0; i < 12; ++i) a[i] = 0.001f * float(i);
+        for (int64_t it = 0; it < kIterations / 8; ++it)
+          for (float& x : a) x = std::fma(x, 0.999999f, 1e-7f);
+        for (float x : a) v += x;
+      }
+#pragma omp critical
+      sink = sink + v;
+    }
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double flops = 2.0 * 12 * lanes * double(isa == Isa::portable ? kIterations / 8 : kIterations) * nt;
+    best = std::max(best, flops / seconds);
   }
   return best;
 }

@@ -93,9 +93,20 @@ struct Q8Activation {
 // Quantizes x (k values, k a multiple of 32) into the calling thread's scratch slot `slot`:
 // per block d = max|x| / 127 and q = round-to-nearest-even(x / d) (0 for an all-zero block).
 Q8Activation quantize_q8_activation(const float* x, int k, int slot);
+// The same into buf: q8_activation_floats(k) floats, 32-byte aligned.
+size_t q8_activation_floats(int k);
+Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf);
 
 // q8_0 rows [r0, r0 + n_rows) of w times the quantized x.
 void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation& x, float* out);
+
+// Vectors per register tile of the batched products: each row of w is loaded once per tile.
+constexpr int kVectorTile = 4;
+
+// Rows [r0, r0 + n_rows) of the q8_0 w times each of the n_vectors quantized x: out[s · out_stride
+// + r], each value what dot_rows_q8 gives for that row and vector.
+void dot_rows_q8_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const Q8Activation* x,
+                         float* out, int64_t out_stride);
 
 // Rows [r0, r0 + n_rows) of w times x into out, in w's dtype (f32, f16, bf16: the f32 order of
 // dot_rows; q8_0: against xq, which must be x quantized, else unused).

@@ -65,6 +65,38 @@ MM_TARGET_AVX2 float dot_q8_avx2(const BlockQ8_0* w, const Q8Activation& x) {
   return hsum256(_mm256_add_ps(acc0, acc1));
 }
 
+// dot_q8_avx2 of one row against S activations, the row's blocks read once: the same operations
+// per activation, so each result equals dot_q8_avx2's bit for bit.
+template <int S>
+MM_TARGET_AVX2 void dot_q8_vectors_avx2(const BlockQ8_0* w, const Q8Activation* x, float* out, int64_t out_stride) {
+  const __m256i ones = _mm256_set1_epi16(1);
+  __m256 acc0[S], acc1[S];
+  for (int s = 0; s < S; ++s) {
+    acc0[s] = _mm256_setzero_ps();
+    acc1[s] = _mm256_setzero_ps();
+  }
+  const int nb = x[0].n_blocks;
+  auto block = [&](int i, __m256* acc) {
+    _mm_prefetch(reinterpret_cast<const char*>(w + i + kQ8PrefetchBlocks), _MM_HINT_T0);
+    const __m256i wq = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(w[i].qs));
+    const __m256i w_abs = _mm256_sign_epi8(wq, wq);
+    const float dw = _cvtsh_ss(w[i].d);
+    for (int s = 0; s < S; ++s) {
+      const __m256i xq = _mm256_load_si256(reinterpret_cast<const __m256i*>(x[s].qs + 32 * i));
+      const __m256i prod = _mm256_maddubs_epi16(w_abs, _mm256_sign_epi8(xq, wq));
+      const __m256 sum = _mm256_cvtepi32_ps(_mm256_madd_epi16(prod, ones));
+      acc[s] = _mm256_add_ps(acc[s], _mm256_mul_ps(_mm256_set1_ps(dw * x[s].d[i]), sum));
+    }
+  };
+  int b = 0;
+  for (; b + 2 <= nb; b += 2) {
+    block(b, acc0);
+    block(b + 1, acc1);
+  }
+  if (b < nb) block(b, acc0);
+  for (int s = 0; s < S; ++s) out[s * out_stride] = hsum256(_mm256_add_ps(acc0[s], acc1[s]));
+}
+
 float dot_q8_portable(const BlockQ8_0* w, const Q8Activation& x) {
   float acc = 0.0f;
   for (int b = 0; b < x.n_blocks; ++b) {
@@ -90,13 +122,15 @@ void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* o
   }
 }
 
-Q8Activation quantize_q8_activation(const float* x, int k, int slot) {
+size_t q8_activation_floats(int k) {
+  // nb scales rounded up to 8 floats, so the int8 values start on a 32-byte boundary.
+  return ((size_t(k / kQ8Block) + 7) & ~size_t(7)) + size_t(k) / 4;
+}
+
+Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf) {
   const int nb = k / kQ8Block;
-  // nb scales, then the int8 values from a 32-byte boundary.
-  const size_t d_floats = (size_t(nb) + 7) & ~size_t(7);
-  float* buf = thread_scratch(slot, d_floats + size_t(k) / 4);
   float* d = buf;
-  auto* qs = reinterpret_cast<int8_t*>(buf + d_floats);
+  auto* qs = reinterpret_cast<int8_t*>(buf + ((size_t(nb) + 7) & ~size_t(7)));
   for (int b = 0; b < nb; ++b) {
     const float* xb = x + b * kQ8Block;
     float amax = 0.0f;
@@ -111,11 +145,36 @@ Q8Activation quantize_q8_activation(const float* x, int k, int slot) {
   return {d, qs, nb};
 }
 
+Q8Activation quantize_q8_activation(const float* x, int k, int slot) {
+  return quantize_q8_activation_into(x, k, thread_scratch(slot, q8_activation_floats(k)));
+}
+
 void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation& x, float* out) {
   const bool simd = active_isa() != Isa::portable;
   for (int64_t r = 0; r < n_rows; ++r) {
     const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
     out[r] = simd ? dot_q8_avx2(row, x) : dot_q8_portable(row, x);
+  }
+}
+
+void dot_rows_q8_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const Q8Activation* x,
+                         float* out, int64_t out_stride) {
+  const bool simd = active_isa() != Isa::portable;
+  for (int64_t r = 0; r < n_rows; ++r) {
+    const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
+    for (int s0 = 0; s0 < n_vectors; s0 += kVectorTile) {
+      float* o = out + s0 * out_stride + r;
+      if (!simd) {
+        for (int s = s0; s < std::min(n_vectors, s0 + kVectorTile); ++s) out[s * out_stride + r] = dot_q8_portable(row, x[s]);
+        continue;
+      }
+      switch (std::min(kVectorTile, n_vectors - s0)) {
+        case 1: dot_q8_vectors_avx2<1>(row, x + s0, o, out_stride); break;
+        case 2: dot_q8_vectors_avx2<2>(row, x + s0, o, out_stride); break;
+        case 3: dot_q8_vectors_avx2<3>(row, x + s0, o, out_stride); break;
+        default: dot_q8_vectors_avx2<4>(row, x + s0, o, out_stride); break;
+      }
+    }
   }
 }
 

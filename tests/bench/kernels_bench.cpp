@@ -1,5 +1,5 @@
 // Kernel throughput: GEMM GFLOP/s on the decoder's prefill shapes, matrix-vector GB/s against a
-// STREAM-like read bandwidth. Usage: bench_kernels_bench [threads] [isa: portable|avx2|avx512]
+// STREAM-like read bandwidth, and the batched matrix-vector products' aggregate rate. Usage: bench_kernels_bench [threads] [isa: portable|avx2|avx512]
 #include <omp.h>
 
 #include <chrono>
@@ -68,6 +68,32 @@ int main(int argc, char** argv) {
     std::printf("matvec %-4s 16 x (%d, %d): %6.2f GB/s = %.2f of the read bandwidth, %6.1f Gelem/s; in L2 (512, %d): %6.1f Gelem/s\n",
                 dtype_name(dtype), n, k, gbs * 1e-9, gbs / bw, double(n) * k * n_mats / dt * 1e-9, k,
                 512.0 * k / dt_l2 * 1e-9);
+    // The same matrices against a batch of vectors (sequences decoded together): one weight read
+    // for all of them, so the aggregate rate grows until the arithmetic is the limit.
+    std::string line = std::string("matvec_batch ") + dtype_name(dtype) + " vectors/s relative to batch 1:";
+    double single = 0;
+    for (int batch : {1, 2, 4, 8, 16}) {
+      const size_t nb = static_cast<size_t>(batch);
+      std::vector<std::vector<float>> xb(nb, std::vector<float>(k, 1.0f)), yb(nb, std::vector<float>(n));
+      std::vector<const float*> xs;
+      std::vector<float*> ys;
+      for (int b = 0; b < batch; ++b) {
+        xs.push_back(xb[b].data());
+        ys.push_back(yb[b].data());
+      }
+      for (int i = 0; i < n_mats; ++i) matvec_batch(mat(i, n), batch, xs.data(), nullptr, ys.data(), threads);
+      reps = 3;
+      t0 = now();
+      for (int r = 0; r < reps; ++r) {
+        for (int i = 0; i < n_mats; ++i) matvec_batch(mat(i, n), batch, xs.data(), nullptr, ys.data(), threads);
+      }
+      const double per_vector = (now() - t0) / reps / batch;
+      if (batch == 1) single = per_vector;
+      char buf[64];
+      std::snprintf(buf, sizeof(buf), " %d: %.2fx", batch, single / per_vector);
+      line += buf;
+    }
+    std::printf("%s\n", line.c_str());
   }
   return 0;
 }

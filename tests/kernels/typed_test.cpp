@@ -150,6 +150,50 @@ TEST_P(TypedTest, ResultsDoNotDependOnThreadCount) {
 
 // f16 keys and values give exactly what f32 keys and values holding the same values give, on the
 // single-query path and the blocked (GEMM) path, and match the reference.
+// Sequences decoded together: each vector's product equals its own matvec bit for bit, for every
+// dtype, batch size (tiles of 4 and their remainders, more than one pass of 16) and thread count,
+// rows with tails of every kind; with bias and accumulation, and for the fused SwiGLU.
+TEST_P(TypedTest, BatchedMatvecEqualsOneVectorAtATime) {
+  const int shapes[][2] = {{1, 32}, {70, 96}, {130, 1280}, {37, 320}, {200, 64}};
+  uint64_t seed = 70;
+  for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
+    for (const auto& sh : shapes) {
+      const int n = sh[0], k = sh[1];
+      const Stored w = make_stored(dtype, n, k, seed++), w2 = make_stored(dtype, n, k, seed++);
+      const auto bias = random_vec(size_t(n), seed++);
+      for (int batch : {1, 2, 3, 4, 5, 8, 17}) {
+        const size_t nb = static_cast<size_t>(batch);
+        std::vector<std::vector<float>> x(nb), got(nb), want(nb);
+        std::vector<const float*> xs;
+        std::vector<float*> ys;
+        for (int b = 0; b < batch; ++b) {
+          x[b] = random_vec(size_t(k), seed++);
+          got[b] = want[b] = random_vec(size_t(n), seed++);
+          xs.push_back(x[b].data());
+          ys.push_back(got[b].data());
+          matvec(w.view(), x[b].data(), bias.data(), want[b].data(), 1, true);
+        }
+        for (int threads : {1, 2, 3}) {
+          std::vector<std::vector<float>> out = got;
+          std::vector<float*> outs;
+          for (auto& o : out) outs.push_back(o.data());
+          matvec_batch(w.view(), batch, xs.data(), bias.data(), outs.data(), threads, true);
+          for (int b = 0; b < batch; ++b)
+            ASSERT_EQ(out[b], want[b]) << dtype_name(dtype) << " n=" << n << " k=" << k << " batch " << batch
+                                       << " vector " << b << ", " << threads << " threads";
+          matvec_swiglu_batch(w.view(), w2.view(), batch, xs.data(), outs.data(), threads);
+          for (int b = 0; b < batch; ++b) {
+            std::vector<float> h_alone(static_cast<size_t>(n));
+            matvec_swiglu(w.view(), w2.view(), x[b].data(), h_alone.data(), 1);
+            ASSERT_EQ(out[b], h_alone) << "SwiGLU " << dtype_name(dtype) << " n=" << n << " k=" << k << " batch "
+                                       << batch << " vector " << b;
+          }
+        }
+      }
+    }
+  }
+}
+
 TEST_P(TypedTest, AttentionOnHalfKvEqualsWidened) {
   uint64_t seed = 90;
   for (int head_dim : {8, 60, 128}) {

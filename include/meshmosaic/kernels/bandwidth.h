@@ -1,4 +1,4 @@
-// Memory read bandwidth, measured the way a memory-bound kernel reads: vectorised loads, several
+// Memory read bandwidth and peak FMA rate. Bandwidth is measured measured the way a memory-bound kernel reads: vectorised loads, several
 // independent accumulators, all threads, a buffer far larger than the caches. The decoder's
 // roofline (bytes read per token / this bandwidth) is computed against this figure.
 #pragma once
@@ -14,5 +14,10 @@ double measure_read_bandwidth(size_t bytes, int n_threads, int reps = 5);
 // whole 4 KiB blocks from the first 64-byte boundary of [data, data + bytes) are read. 0 when
 // that leaves nothing.
 double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, int reps = 1);
+
+// Peak f32 multiply-add rate of these cores with the active instruction set: FLOP/s (an FMA is
+// two) of independent FMA chains in registers on every thread, best of `reps` passes. The
+// compute roofline of batched decoding.
+double measure_fma_rate(int n_threads, int reps = 5);
 
 }  // namespace mm::kernels

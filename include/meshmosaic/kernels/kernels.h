@@ -83,6 +83,15 @@ inline void matvec(const float* w, int64_t ldw, const float* x, const float* bia
 // Fused SwiGLU of one vector: h (n) = SiLU(w1 · x) ⊙ (w2 · x), w1 and w2 (n, k) of one dtype.
 void matvec_swiglu(const Matrix& w1, const Matrix& w2, const float* x, float* h, int n_threads);
 
+// The same for n_vectors vectors at once (sequences decoded together): y[s] = w · x[s] + bias for
+// s < n_vectors, each row of w read from memory once for all of them (up to 16 per pass). Each
+// y[s] equals, bit for bit, what matvec / matvec_swiglu gives for x[s] alone, at any batch size
+// and thread count. x[s] (k) and y[s] (n) are separate buffers.
+void matvec_batch(const Matrix& w, int n_vectors, const float* const* x, const float* bias, float* const* y,
+                  int n_threads, bool accumulate = false);
+void matvec_swiglu_batch(const Matrix& w1, const Matrix& w2, int n_vectors, const float* const* x, float* const* h,
+                         int n_threads);
+
 // Single-threaded GEMMs for use inside a caller's parallel region (one call per thread).
 // c (m, n) [+]= a (m, k) · bᵀ with b (n, k)            ["nt": b is a Linear weight / key matrix]
 void gemm_nt_serial(const float* a, int64_t lda, const float* b, int64_t ldb, const float* bias,

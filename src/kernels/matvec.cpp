@@ -1,0 +1,403 @@
+// The memory-bound matrix-vector products of decoding: one vector (matvec) or several that share
+// each read of the weight (matvec_batch), with the same arithmetic per row and vector.
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "internal.h"
+
+namespace mm::kernels {
+
+using detail::BF16;
+using detail::F16;
+using detail::F32;
+using detail::load_tail16;
+using detail::thread_scratch;
+
+namespace {
+
+enum ScratchSlotId { kSlotActivation = 3 };
+
+// R dot products w(r, :) · x. Per row: two accumulators over 32-wide steps, then a 16-wide step,
+// then a masked tail; the order is the same for every R (so results do not depend on R).
+// With PF, `ahead` (the same rows some way further down, or further along) is prefetched as w is read.
+template <class E, int R, bool PF>
+MM_TARGET_AVX512 inline void dot_rows_avx512(const typename E::T* w, int64_t ldw, const typename E::T* ahead,
+                                             const float* x, int k, float* out) {
+  __m512 acc0[R], acc1[R];
+  for (int r = 0; r < R; ++r) {
+    acc0[r] = _mm512_setzero_ps();
+    acc1[r] = _mm512_setzero_ps();
+  }
+  constexpr int kLine = 64 / sizeof(typename E::T);  // elements per cache line
+  int p = 0;
+  for (; p + 32 <= k; p += 32) {
+    const __m512 x0 = _mm512_loadu_ps(x + p);
+    const __m512 x1 = _mm512_loadu_ps(x + p + 16);
+    for (int r = 0; r < R; ++r) {
+      if constexpr (PF) {
+        for (int q = 0; q < 32; q += kLine) _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p + q), _MM_HINT_T0);
+      }
+      acc0[r] = _mm512_fmadd_ps(E::load16(w + r * ldw + p), x0, acc0[r]);
+      acc1[r] = _mm512_fmadd_ps(E::load16(w + r * ldw + p + 16), x1, acc1[r]);
+    }
+  }
+  if (p + 16 <= k) {
+    const __m512 x0 = _mm512_loadu_ps(x + p);
+    for (int r = 0; r < R; ++r) acc0[r] = _mm512_fmadd_ps(E::load16(w + r * ldw + p), x0, acc0[r]);
+    p += 16;
+  }
+  if (p < k) {
+    const __mmask16 mask = static_cast<__mmask16>((1u << (k - p)) - 1u);
+    const __m512 x1 = _mm512_maskz_loadu_ps(mask, x + p);
+    for (int r = 0; r < R; ++r) {
+      acc1[r] = _mm512_fmadd_ps(load_tail16<E>(w + r * ldw + p, k - p, mask), x1, acc1[r]);
+    }
+  }
+  for (int r = 0; r < R; ++r) out[r] = _mm512_reduce_add_ps(_mm512_add_ps(acc0[r], acc1[r]));
+}
+
+template <class E, int R, bool PF>
+MM_TARGET_AVX2 inline void dot_rows_avx2(const typename E::T* w, int64_t ldw, const typename E::T* ahead,
+                                         const float* x, int k, float* out) {
+  __m256 acc0[R], acc1[R];
+  for (int r = 0; r < R; ++r) {
+    acc0[r] = _mm256_setzero_ps();
+    acc1[r] = _mm256_setzero_ps();
+  }
+  int p = 0;
+  for (; p + 16 <= k; p += 16) {
+    const __m256 x0 = _mm256_loadu_ps(x + p);
+    const __m256 x1 = _mm256_loadu_ps(x + p + 8);
+    for (int r = 0; r < R; ++r) {
+      // 16 elements are one line of f32, half a line of f16 / bf16: one prefetch covers them.
+      if constexpr (PF) _mm_prefetch(reinterpret_cast<const char*>(ahead + r * ldw + p), _MM_HINT_T0);
+      acc0[r] = _mm256_fmadd_ps(E::load8(w + r * ldw + p), x0, acc0[r]);
+      acc1[r] = _mm256_fmadd_ps(E::load8(w + r * ldw + p + 8), x1, acc1[r]);
+    }
+  }
+  for (int r = 0; r < R; ++r) {
+    float s = detail::hsum256(_mm256_add_ps(acc0[r], acc1[r]));
+    for (int q = p; q < k; ++q) s = std::fma(E::scalar(w + r * ldw + q), x[q], s);
+    out[r] = s;
+  }
+}
+
+template <class E, int R>
+inline void dot_rows_portable(const typename E::T* w, int64_t ldw, const float* x, int k, float* out) {
+  for (int r = 0; r < R; ++r) {
+    float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f, s3 = 0.0f;
+    const typename E::T* wr = w + r * ldw;
+    int p = 0;
+    for (; p + 4 <= k; p += 4) {
+      s0 = std::fma(E::scalar(wr + p), x[p], s0);
+      s1 = std::fma(E::scalar(wr + p + 1), x[p + 1], s1);
+      s2 = std::fma(E::scalar(wr + p + 2), x[p + 2], s2);
+      s3 = std::fma(E::scalar(wr + p + 3), x[p + 3], s3);
+    }
+    for (; p < k; ++p) s0 = std::fma(E::scalar(wr + p), x[p], s0);
+    out[r] = (s0 + s1) + (s2 + s3);
+  }
+}
+
+// The batched tiles: one row of w against S vectors, the row loaded once per step for all of
+// them. Per vector, the operations (and their order) of dot_rows_avx512 / dot_rows_avx2 /
+// dot_rows_portable for that row: each result equals the single product's bit for bit.
+template <class E, int S>
+MM_TARGET_AVX512 inline void dot_row_vectors_avx512(const typename E::T* w, const float* const* x, int k, float* out,
+                                                    int64_t out_stride) {
+  __m512 acc0[S], acc1[S];
+  for (int s = 0; s < S; ++s) {
+    acc0[s] = _mm512_setzero_ps();
+    acc1[s] = _mm512_setzero_ps();
+  }
+  int p = 0;
+  for (; p + 32 <= k; p += 32) {
+    const __m512 w0 = E::load16(w + p), w1 = E::load16(w + p + 16);
+    for (int s = 0; s < S; ++s) {
+      acc0[s] = _mm512_fmadd_ps(w0, _mm512_loadu_ps(x[s] + p), acc0[s]);
+      acc1[s] = _mm512_fmadd_ps(w1, _mm512_loadu_ps(x[s] + p + 16), acc1[s]);
+    }
+  }
+  if (p + 16 <= k) {
+    const __m512 w0 = E::load16(w + p);
+    for (int s = 0; s < S; ++s) acc0[s] = _mm512_fmadd_ps(w0, _mm512_loadu_ps(x[s] + p), acc0[s]);
+    p += 16;
+  }
+  if (p < k) {
+    const __mmask16 mask = static_cast<__mmask16>((1u << (k - p)) - 1u);
+    const __m512 w1 = load_tail16<E>(w + p, k - p, mask);
+    for (int s = 0; s < S; ++s) acc1[s] = _mm512_fmadd_ps(w1, _mm512_maskz_loadu_ps(mask, x[s] + p), acc1[s]);
+  }
+  for (int s = 0; s < S; ++s) out[s * out_stride] = _mm512_reduce_add_ps(_mm512_add_ps(acc0[s], acc1[s]));
+}
+
+template <class E, int S>
+MM_TARGET_AVX2 inline void dot_row_vectors_avx2(const typename E::T* w, const float* const* x, int k, float* out,
+                                                int64_t out_stride) {
+  __m256 acc0[S], acc1[S];
+  for (int s = 0; s < S; ++s) {
+    acc0[s] = _mm256_setzero_ps();
+    acc1[s] = _mm256_setzero_ps();
+  }
+  int p = 0;
+  for (; p + 16 <= k; p += 16) {
+    const __m256 w0 = E::load8(w + p), w1 = E::load8(w + p + 8);
+    for (int s = 0; s < S; ++s) {
+      acc0[s] = _mm256_fmadd_ps(w0, _mm256_loadu_ps(x[s] + p), acc0[s]);
+      acc1[s] = _mm256_fmadd_ps(w1, _mm256_loadu_ps(x[s] + p + 8), acc1[s]);
+    }
+  }
+  for (int s = 0; s < S; ++s) {
+    float v = detail::hsum256(_mm256_add_ps(acc0[s], acc1[s]));
+    for (int q = p; q < k; ++q) v = std::fma(E::scalar(w + q), x[s][q], v);
+    out[s * out_stride] = v;
+  }
+}
+
+template <class E, int S>
+void dot_row_vectors(Isa isa, const typename E::T* w, const float* const* x, int k, float* out, int64_t out_stride) {
+  if (isa == Isa::avx512) {
+    dot_row_vectors_avx512<E, S>(w, x, k, out, out_stride);
+  } else if (isa == Isa::avx2) {
+    dot_row_vectors_avx2<E, S>(w, x, k, out, out_stride);
+  } else {
+    for (int s = 0; s < S; ++s) dot_rows_portable<E, 1>(w, 0, x[s], k, out + s * out_stride);
+  }
+}
+
+// Rows shorter than this (attention heads: keys of 64-128 values) are read one at a time with
+// software prefetch, because the hardware prefetchers alone keep too few lines in flight; longer
+// rows (weights) four at a time, where they keep up. Measured with 2 threads, in one process, best
+// of 10 against the best bandwidth pass: a DeepMesh-sized level-0 single-query attention 51-60 GB/s
+// this way against 48-50 GB/s with four rows and no prefetch; a (5120, 1280) matrix-vector product
+// ~55 GB/s four rows at a time against ~48 GB/s one row with prefetch.
+constexpr int kShortRow = 512;
+constexpr int64_t kPrefetchBytes = 2048;  // how far ahead of the row being read
+constexpr int64_t kHalfRowPrefetchBytes = 1024;
+
+// Rows per work chunk of the matrix-vector products: 64 rows of a 1280-wide f32 weight are 320 KB,
+// long enough to amortise taking a chunk, short enough that the chunks of a (1280..5120)-row
+// matrix balance over the threads.
+constexpr int64_t kMatvecChunk = 64;
+// Below this size a parallel region costs more than it saves: run on the calling thread.
+constexpr int64_t kMinParallelMatvec = 16 * 1024;  // n·k
+
+// Rows [0, n_rows) of w · x into out[0..n_rows). Prefetches may run past the last row: they
+// never fault.
+template <class E>
+void dot_rows_typed(const typename E::T* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out) {
+  const Isa isa = active_isa();
+  const int64_t row_bytes = int64_t(sizeof(typename E::T)) * std::max(k, 1);
+  // Short rows: prefetch the rows some way down. Long f16 / bf16 rows: one at a time with a
+  // prefetch kHalfRowPrefetchBytes ahead in the row (measured on one Zen 2 core, (5120, 1280) f16:
+  // 13.5-14 GB/s this way, 11 GB/s four rows at a time without). Long f32 rows: four at a time.
+  const bool one_row = k < kShortRow || !std::is_same_v<E, F32>;
+  const int64_t ahead = k < kShortRow ? std::max<int64_t>(1, kPrefetchBytes / row_bytes) * ldw
+                                      : kHalfRowPrefetchBytes / int64_t(sizeof(typename E::T));
+  int64_t r = 0;
+  if (isa == Isa::avx512) {
+    if (one_row) {
+      for (; r < n_rows; ++r) dot_rows_avx512<E, 1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
+    }
+    for (; r + 4 <= n_rows; r += 4) dot_rows_avx512<E, 4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_avx512<E, 1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+  } else if (isa == Isa::avx2) {
+    if (one_row) {
+      for (; r < n_rows; ++r) dot_rows_avx2<E, 1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
+    }
+    for (; r + 4 <= n_rows; r += 4) dot_rows_avx2<E, 4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_avx2<E, 1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
+  } else {
+    for (; r + 4 <= n_rows; r += 4) dot_rows_portable<E, 4>(w + r * ldw, ldw, x, k, out + r);
+    for (; r < n_rows; ++r) dot_rows_portable<E, 1>(w + r * ldw, ldw, x, k, out + r);
+  }
+}
+
+// Rows [0, n_rows) of w times each of the n_vectors x: out[s · out_stride + r].
+template <class E>
+void dot_rows_vectors_typed(const typename E::T* w, int64_t ldw, int k, int64_t n_rows, int n_vectors,
+                            const float* const* x, float* out, int64_t out_stride) {
+  const Isa isa = active_isa();
+  for (int64_t r = 0; r < n_rows; ++r) {
+    const typename E::T* row = w + r * ldw;
+    for (int s0 = 0; s0 < n_vectors; s0 += detail::kVectorTile) {
+      float* o = out + s0 * out_stride + r;
+      switch (std::min(detail::kVectorTile, n_vectors - s0)) {
+        case 1: dot_row_vectors<E, 1>(isa, row, x + s0, k, o, out_stride); break;
+        case 2: dot_row_vectors<E, 2>(isa, row, x + s0, k, o, out_stride); break;
+        case 3: dot_row_vectors<E, 3>(isa, row, x + s0, k, o, out_stride); break;
+        default: dot_row_vectors<E, 4>(isa, row, x + s0, k, o, out_stride); break;
+      }
+    }
+  }
+}
+
+void dot_rows_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const float* const* x,
+                      const detail::Q8Activation* xq, float* out, int64_t out_stride) {
+  const int k = int(w.cols);
+  switch (w.dtype) {
+    case DType::f32:
+      dot_rows_vectors_typed<F32>(static_cast<const float*>(w.row(r0)), w.row_stride, k, n_rows, n_vectors, x, out, out_stride);
+      return;
+    case DType::f16:
+      dot_rows_vectors_typed<F16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, k, n_rows, n_vectors, x, out,
+                                  out_stride);
+      return;
+    case DType::bf16:
+      dot_rows_vectors_typed<BF16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, k, n_rows, n_vectors, x, out,
+                                   out_stride);
+      return;
+    case DType::q8_0:
+      detail::dot_rows_q8_vectors(w, r0, n_rows, n_vectors, xq, out, out_stride);
+      return;
+  }
+}
+
+}  // namespace
+
+namespace detail {
+
+void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out) {
+  dot_rows_typed<F32>(w, ldw, x, k, n_rows, out);
+}
+
+void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const Q8Activation& xq, float* out) {
+  const int k = int(w.cols);
+  switch (w.dtype) {
+    case DType::f32:
+      dot_rows_typed<F32>(static_cast<const float*>(w.row(r0)), w.row_stride, x, k, n_rows, out);
+      return;
+    case DType::f16:
+      dot_rows_typed<F16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, x, k, n_rows, out);
+      return;
+    case DType::bf16:
+      dot_rows_typed<BF16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, x, k, n_rows, out);
+      return;
+    case DType::q8_0:
+      dot_rows_q8(w, r0, n_rows, xq, out);
+      return;
+  }
+}
+
+}  // namespace detail
+
+namespace {
+
+// x quantized for q8_0 products (on the calling thread, before the parallel region), else empty.
+detail::Q8Activation activation_for(const Matrix& w, const float* x) {
+  if (w.dtype != DType::q8_0) return {};
+  return detail::quantize_q8_activation(x, int(w.cols), kSlotActivation);
+}
+
+}  // namespace
+
+// The matrix-vector products hand out fixed chunks of rows dynamically: which thread computes a
+// chunk changes from run to run, the arithmetic of each row does not, so results stay bitwise
+// the same at any thread count. On a machine shared with other work a thread that is descheduled
+// mid-product no longer holds up a fixed half of the rows; the others take its chunks.
+void matvec(const Matrix& w, const float* x, const float* bias, float* y, int n_threads, bool accumulate) {
+  const int64_t n = w.rows;
+  if (n <= 0) return;
+  if (n * w.cols < kMinParallelMatvec) n_threads = 1;
+  const detail::Q8Activation xq = activation_for(w, x);
+  const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
+  const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
+  for (int64_t c = 0; c < n_chunks; ++c) {
+    const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+    float buf[kMatvecChunk];  // (r1 − r0) dot products
+    detail::dot_rows(w, r0, r1 - r0, x, xq, buf);
+    for (int64_t r = r0; r < r1; ++r) {
+      const float v = bias ? buf[r - r0] + bias[r] : buf[r - r0];
+      y[r] = accumulate ? y[r] + v : v;
+    }
+  }
+}
+
+void matvec_swiglu(const Matrix& w1, const Matrix& w2, const float* x, float* h, int n_threads) {
+  const int64_t n = w1.rows;
+  if (n <= 0) return;
+  if (2 * n * w1.cols < kMinParallelMatvec) n_threads = 1;
+  const detail::Q8Activation xq = activation_for(w1, x);  // w1 and w2 share the dtype
+  const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
+  const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
+  for (int64_t c = 0; c < n_chunks; ++c) {
+    const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+    float g[kMatvecChunk], u[kMatvecChunk];  // (r1 − r0) gate and up values
+    detail::dot_rows(w1, r0, r1 - r0, x, xq, g);
+    detail::dot_rows(w2, r0, r1 - r0, x, xq, u);
+    silu_mul(g, u, h + r0, r1 - r0);
+  }
+}
+
+namespace {
+
+// Vectors one pass over the weight serves; a larger batch takes several passes.
+constexpr int kMaxPassVectors = 16;
+
+// x[0 … n) quantized for q8_0 products into the calling thread's scratch, else empty.
+std::vector<detail::Q8Activation> activations_for(const Matrix& w, int n, const float* const* x) {
+  if (w.dtype != DType::q8_0) return {};
+  const size_t floats = detail::q8_activation_floats(int(w.cols));
+  float* buf = thread_scratch(kSlotActivation, floats * size_t(n));
+  std::vector<detail::Q8Activation> xq(static_cast<size_t>(n));
+  for (int s = 0; s < n; ++s) xq[s] = detail::quantize_q8_activation_into(x[s], int(w.cols), buf + floats * s);
+  return xq;
+}
+
+}  // namespace
+
+// Chunks of rows as in matvec, every vector of the pass inside each chunk.
+void matvec_batch(const Matrix& w, int n_vectors, const float* const* x, const float* bias, float* const* y,
+                  int n_threads, bool accumulate) {
+  const int64_t n = w.rows;
+  if (n <= 0) return;
+  if (n * w.cols < kMinParallelMatvec) n_threads = 1;
+  for (int v0 = 0; v0 < n_vectors; v0 += kMaxPassVectors) {
+    const int nv = std::min(kMaxPassVectors, n_vectors - v0);
+    const std::vector<detail::Q8Activation> xq = activations_for(w, nv, x + v0);
+    const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
+    const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
+    for (int64_t c = 0; c < n_chunks; ++c) {
+      const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+      float buf[kMaxPassVectors * kMatvecChunk];  // (nv, r1 − r0) dot products
+      dot_rows_vectors(w, r0, r1 - r0, nv, x + v0, xq.data(), buf, kMatvecChunk);
+      for (int s = 0; s < nv; ++s) {
+        float* ys = y[v0 + s];
+        for (int64_t r = r0; r < r1; ++r) {
+          const float v = bias ? buf[s * kMatvecChunk + r - r0] + bias[r] : buf[s * kMatvecChunk + r - r0];
+          ys[r] = accumulate ? ys[r] + v : v;
+        }
+      }
+    }
+  }
+}
+
+void matvec_swiglu_batch(const Matrix& w1, const Matrix& w2, int n_vectors, const float* const* x, float* const* h,
+                         int n_threads) {
+  const int64_t n = w1.rows;
+  if (n <= 0) return;
+  if (2 * n * w1.cols < kMinParallelMatvec) n_threads = 1;
+  for (int v0 = 0; v0 < n_vectors; v0 += kMaxPassVectors) {
+    const int nv = std::min(kMaxPassVectors, n_vectors - v0);
+    const std::vector<detail::Q8Activation> xq = activations_for(w1, nv, x + v0);  // w1 and w2 share the dtype
+    const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
+    const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
+    for (int64_t c = 0; c < n_chunks; ++c) {
+      const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+      float g[kMaxPassVectors * kMatvecChunk], u[kMaxPassVectors * kMatvecChunk];  // (nv, r1 − r0)
+      dot_rows_vectors(w1, r0, r1 - r0, nv, x + v0, xq.data(), g, kMatvecChunk);
+      dot_rows_vectors(w2, r0, r1 - r0, nv, x + v0, xq.data(), u, kMatvecChunk);
+      for (int s = 0; s < nv; ++s) silu_mul(g + s * kMatvecChunk, u + s * kMatvecChunk, h[v0 + s] + r0, r1 - r0);
+    }
+  }
+}
+
+}  // namespace mm::kernels
