@@ -56,12 +56,17 @@ int main(int argc, char** argv) {
   app.add_option("--seed", q.seed, "with --quality: seed of the points and random tokens (default 0)")->needs(quality);
   std::string kv_type = "f32";
   app.add_option("--kv-type", kv_type, "KV cache dtype: f32 (default) | f16 (with --quality: of --model)");
+  CLI::Option* batch = app.add_option("--batch", o.batch_sizes,
+                                      "also time decoding with this many sequences stepped together, e.g. 1,2,4,8 "
+                                      "(1 to 64; aggregate and per-sequence tokens/s, bytes read per token, "
+                                      "fraction of the measured FMA peak)")
+                           ->delimiter(',');
   app.add_option("--isa", isa, "force the kernels' instruction set: avx512 | avx2 | portable");
   app.add_flag("--json", json, "print one JSON object instead of the table");
   app.add_option("--json-out", replay.json_path, "with --replay: also write the JSON object to this file")
       ->needs(replay_option);
-  for (CLI::Option* engine_only : {steps, prefill, points, full, quality}) replay_option->excludes(engine_only);
-  for (CLI::Option* timing_only : {prefill, full}) quality->excludes(timing_only);
+  for (CLI::Option* engine_only : {steps, prefill, points, full, quality, batch}) replay_option->excludes(engine_only);
+  for (CLI::Option* timing_only : {prefill, full, batch}) quality->excludes(timing_only);
   (void)mesh;
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   if (!isa.empty()) {

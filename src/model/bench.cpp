@@ -104,6 +104,39 @@ Result<DecodeFigure> time_steps(Session& session, int steps, double weight_bytes
   return f;
 }
 
+// `batch` sequences from [BOS] over one shared condition K/V, stepped together for `steps` steps
+// (random tokens); the aggregate rate over the whole run.
+Result<BatchFigure> time_batch(const Model& model, const std::shared_ptr<const ConditionKV>& condition, int batch,
+                               int steps, int n_threads, DType kv_dtype, double weight_bytes) {
+  const ModelConfig& c = model.config();
+  std::vector<Session> sessions;
+  std::vector<Session*> live;
+  const std::vector<int32_t> bos = {c.vocab.bos};
+  for (int i = 0; i < batch; ++i) {
+    MM_ASSIGN_OR_RETURN(Session session, Session::create(model, condition, n_threads, kv_dtype));
+    MM_RETURN_IF_ERROR(session.begin(bos).status());
+    sessions.push_back(std::move(session));
+  }
+  for (Session& s : sessions) live.push_back(&s);
+  Rng rng(7);
+  std::vector<int32_t> tokens(size_t(batch), 0);
+  double kv = 0.0;
+  const double t0 = now_seconds();
+  for (int step = 0; step < steps; ++step) {
+    for (int32_t& t : tokens) t = static_cast<int32_t>(rng.below(uint64_t(c.decoder.vocab_size - 2)));
+    MM_RETURN_IF_ERROR(Session::step_batch(live, tokens));
+    for (const Session& s : sessions) kv += s.last_step_kv_bytes();
+  }
+  const double seconds = now_seconds() - t0;
+  BatchFigure f;
+  f.batch = batch;
+  f.tokens_per_s = double(batch) * steps / seconds;
+  f.sequence_tokens_per_s = steps / seconds;
+  f.bytes_per_token = weight_bytes / batch + kv / (double(batch) * steps);
+  f.flops_per_token = 2.0 * model.decode_multiply_adds_per_token();
+  return f;
+}
+
 nlohmann::json figure_json(const DecodeFigure& f) {
   return {{"context", f.context},
           {"tokens_per_s", f.tokens_per_s},
@@ -186,6 +219,22 @@ Result<BenchResult> run_bench(const BenchOptions& o) {
     MM_ASSIGN_OR_RETURN(r.full_ctx, time_steps(session, o.decode_steps, r.weight_bytes_per_token, 6, probe));
   }
 
+  if (!o.batch_sizes.empty()) {
+    MM_ASSIGN_OR_RETURN(std::shared_ptr<const ConditionKV> condition_kv, encode_condition_kv(model, cond, o.n_threads));
+    for (int batch : o.batch_sizes) {
+      if (batch < 1 || batch > kMaxBenchBatch)
+        return usage_error("--batch: sizes must be 1 to " + std::to_string(kMaxBenchBatch));
+      MM_ASSIGN_OR_RETURN(BatchFigure f, time_batch(model, condition_kv, batch, o.decode_steps, o.n_threads, o.kv_dtype,
+                                                    r.weight_bytes_per_token));
+      r.batches.push_back(f);
+    }
+    for (BatchFigure& f : r.batches)
+      for (const BatchFigure& one : r.batches)
+        if (one.batch == 1) f.speedup = f.tokens_per_s / one.tokens_per_s;
+    r.fma_rate = kernels::measure_fma_rate(o.n_threads);
+    for (BatchFigure& f : r.batches) f.compute_fraction = f.tokens_per_s * f.flops_per_token / r.fma_rate;
+  }
+
   r.peak_rss_bytes = peak_rss_bytes();
   r.rss_file_bytes = process_status_bytes("RssFile");
   r.rss_anon_bytes = process_status_bytes("RssAnon");
@@ -228,6 +277,19 @@ std::string BenchResult::to_json() const {
                       {"decode_short", figure_json(short_ctx)},
                       {"decode_mid", figure_json(mid_ctx)},
                       {"decode_full_window", figure_json(full_ctx)}};
+  if (!batches.empty()) {
+    nlohmann::json b = nlohmann::json::array();
+    for (const BatchFigure& f : batches)
+      b.push_back({{"batch", f.batch},
+                   {"tokens_per_s", f.tokens_per_s},
+                   {"sequence_tokens_per_s", f.sequence_tokens_per_s},
+                   {"speedup", f.speedup},
+                   {"bytes_per_token", f.bytes_per_token},
+                   {"flops_per_token", f.flops_per_token},
+                   {"compute_fraction", f.compute_fraction}});
+    j["batched_decode"] = b;
+    j["fma_flops_per_s"] = fma_rate;
+  }
   return j.dump(2);
 }
 
@@ -265,6 +327,19 @@ std::string BenchResult::to_table() const {
       s << buf;
     }
     s << "\n";
+  }
+  if (!batches.empty()) {
+    std::snprintf(buf, sizeof(buf),
+                  "batched decode from [BOS] (compute roofline: FMA chains %.1f GFLOP/s)\n"
+                  "  batch   tokens/s   per sequence   vs batch 1   MB/token   GFLOP/token   of the FMA peak\n",
+                  fma_rate * 1e-9);
+    s << buf;
+    for (const BatchFigure& f : batches) {
+      std::snprintf(buf, sizeof(buf), "  %5d %10.2f %14.2f %12.2f %10.1f %13.2f %17.2f\n", f.batch, f.tokens_per_s,
+                    f.sequence_tokens_per_s, f.speedup, f.bytes_per_token * 1e-6, f.flops_per_token * 1e-9,
+                    f.compute_fraction);
+      s << buf;
+    }
   }
   std::snprintf(buf, sizeof(buf), "memory: peak RSS %.2f GiB (model file %.2f GiB; resident now: file-backed %.2f GiB, private %.2f GiB)\n",
                 peak_rss_bytes / 1073741824.0, model_file_bytes / 1073741824.0, rss_file_bytes / 1073741824.0,

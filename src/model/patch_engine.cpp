@@ -111,32 +111,62 @@ std::vector<int32_t> build_patch_prompt(const ModelConfig& config, std::span<con
 
 Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs, const PatchSampling& sampling,
                                    int n_threads, DType kv_dtype) {
+  MM_ASSIGN_OR_RETURN(std::vector<PatchOutput> out,
+                      generate_patch_candidates(model, inputs, std::span<const PatchSampling>(&sampling, 1), n_threads,
+                                                kv_dtype));
+  return std::move(out[0]);
+}
+
+Result<std::vector<PatchOutput>> generate_patch_candidates(const Model& model, const PatchInputs& inputs,
+                                                           std::span<const PatchSampling> samplings, int n_threads,
+                                                           DType kv_dtype) {
   const ModelConfig& config = model.config();
-  PatchOutput out;
+  const size_t n = samplings.size();
+  if (n == 0) return internal_error("generate_patch_candidates: no candidate");
   // Fail on a bad boundary before any encoder work.
   MM_RETURN_IF_ERROR(check_boundary_tokens(config, inputs.boundary_tokens));
   auto start = std::chrono::steady_clock::now();
   MM_ASSIGN_OR_RETURN(const Condition condition, build_patch_condition(model, inputs, n_threads));
-  MM_ASSIGN_OR_RETURN(Session session, Session::create(model, condition, n_threads, kv_dtype));
-  out.encode_seconds = seconds_since(start);
+  MM_ASSIGN_OR_RETURN(std::shared_ptr<const ConditionKV> condition_kv, encode_condition_kv(model, condition, n_threads));
+  std::vector<Session> sessions;
+  for (size_t i = 0; i < n; ++i) {
+    MM_ASSIGN_OR_RETURN(Session session, Session::create(model, condition_kv, n_threads, kv_dtype));
+    sessions.push_back(std::move(session));
+  }
+  const double encode_seconds = seconds_since(start);
 
   start = std::chrono::steady_clock::now();
   const std::vector<int32_t> prompt = build_patch_prompt(config, inputs.boundary_tokens);
-  out.prompt_tokens = static_cast<int64_t>(prompt.size());
-  if (config.extensions.boundary_prefix) {
-    out.boundary_tokens_cut = static_cast<int64_t>(inputs.boundary_tokens.size()) - (out.prompt_tokens - 1);
+  std::vector<Sampler> samplers;
+  std::vector<GenerateOptions> options(n);
+  std::vector<Session*> session_ptrs;
+  std::vector<Sampler*> sampler_ptrs;
+  const std::vector<std::span<const int32_t>> prompts(n, prompt);
+  samplers.reserve(n);
+  for (size_t i = 0; i < n; ++i) {
+    samplers.emplace_back(samplings[i].sampler);
+    options[i].max_new_tokens = samplings[i].max_new_tokens;
+    options[i].on_token = samplings[i].on_token;
+    if (samplings[i].grammar) options[i].filter = make_grammar_filter(static_cast<int64_t>(prompt.size()));
+    session_ptrs.push_back(&sessions[i]);
+    sampler_ptrs.push_back(&samplers[i]);
   }
-  Sampler sampler(sampling.sampler);
-  GenerateOptions options;
-  options.max_new_tokens = sampling.max_new_tokens;
-  options.on_token = sampling.on_token;
-  if (sampling.grammar) options.filter = make_grammar_filter(out.prompt_tokens);
-  MM_ASSIGN_OR_RETURN(Generation generation, generate(session, sampler, prompt, options));
-  out.decode_seconds = seconds_since(start);
+  MM_ASSIGN_OR_RETURN(std::vector<Generation> generations, generate_batch(session_ptrs, sampler_ptrs, prompts, options));
+  const double decode_seconds = seconds_since(start);
 
-  out.stop = generation.stop;
-  out.tokens = std::move(generation.tokens);
-  if (out.stop == StopReason::eos) out.tokens.pop_back();
+  std::vector<PatchOutput> out(n);
+  for (size_t i = 0; i < n; ++i) {
+    PatchOutput& o = out[i];
+    o.prompt_tokens = static_cast<int64_t>(prompt.size());
+    if (config.extensions.boundary_prefix) {
+      o.boundary_tokens_cut = static_cast<int64_t>(inputs.boundary_tokens.size()) - (o.prompt_tokens - 1);
+    }
+    o.encode_seconds = encode_seconds;
+    o.decode_seconds = decode_seconds;
+    o.stop = generations[i].stop;
+    o.tokens = std::move(generations[i].tokens);
+    if (o.stop == StopReason::eos) o.tokens.pop_back();
+  }
   return out;
 }
 

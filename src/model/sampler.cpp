@@ -84,38 +84,93 @@ const char* stop_reason_name(StopReason reason) {
   return "unknown";
 }
 
+namespace {
+
+// One sequence's sampling loop, a token at a time: generate and generate_batch share it.
+class SamplingLoop {
+ public:
+  SamplingLoop(const ModelConfig& config, Sampler& sampler, const GenerateOptions& options)
+      : eos_(config.vocab.eos), sampler_(sampler), options_(options) {}
+
+  // The token to feed after `logits`, or -1 when the generation has ended (stop says why).
+  int32_t next(const Session& session, std::span<const float> logits) {
+    if (options_.filter) {
+      allowed_.assign(logits.size(), 1);
+      options_.filter(session.tokens(), allowed_);
+    }
+    const int32_t token = sampler_.sample(logits, allowed_);
+    if (token < 0) return end(StopReason::no_token);
+    generation.tokens.push_back(token);
+    const int64_t n = static_cast<int64_t>(generation.tokens.size());
+    if (options_.on_token && !options_.on_token(token, n)) return end(StopReason::interrupted);
+    if (token == eos_) return end(StopReason::eos);
+    if (n >= options_.max_new_tokens) return end(StopReason::budget);
+    return token;
+  }
+
+  Generation generation;
+
+ private:
+  int32_t end(StopReason reason) {
+    generation.stop = reason;
+    return -1;
+  }
+
+  int32_t eos_;
+  Sampler& sampler_;
+  const GenerateOptions& options_;
+  std::vector<uint8_t> allowed_;
+};
+
+}  // namespace
+
 Result<Generation> generate(Session& session, Sampler& sampler, std::span<const int32_t> prompt,
                             const GenerateOptions& options) {
-  const ModelConfig& config = session.model().config();
-  Generation gen;
-  if (options.max_new_tokens <= 0) return gen;
-  MM_ASSIGN_OR_RETURN(std::span<const float> logits, session.begin(prompt));
-  std::vector<uint8_t> allowed;
-  for (int64_t i = 0;; ++i) {
-    if (options.filter) {
-      allowed.assign(logits.size(), 1);
-      options.filter(session.tokens(), allowed);
-    }
-    const int32_t token = sampler.sample(logits, allowed);
-    if (token < 0) {
-      gen.stop = StopReason::no_token;
-      return gen;
-    }
-    gen.tokens.push_back(token);
-    if (options.on_token && !options.on_token(token, static_cast<int64_t>(gen.tokens.size()))) {
-      gen.stop = StopReason::interrupted;
-      return gen;
-    }
-    if (token == config.vocab.eos) {
-      gen.stop = StopReason::eos;
-      return gen;
-    }
-    if (i + 1 >= options.max_new_tokens) {
-      gen.stop = StopReason::budget;
-      return gen;
-    }
-    MM_ASSIGN_OR_RETURN(logits, session.step(token));
+  Session* s = &session;
+  Sampler* r = &sampler;
+  MM_ASSIGN_OR_RETURN(std::vector<Generation> out, generate_batch(std::span<Session* const>(&s, 1),
+                                                                  std::span<Sampler* const>(&r, 1),
+                                                                  std::span<const std::span<const int32_t>>(&prompt, 1),
+                                                                  std::span<const GenerateOptions>(&options, 1)));
+  return std::move(out[0]);
+}
+
+Result<std::vector<Generation>> generate_batch(std::span<Session* const> sessions, std::span<Sampler* const> samplers,
+                                               std::span<const std::span<const int32_t>> prompts,
+                                               std::span<const GenerateOptions> options) {
+  const size_t n = sessions.size();
+  if (samplers.size() != n || prompts.size() != n || options.size() != n)
+    return internal_error("generate_batch: one sampler, prompt and options per session");
+  std::vector<SamplingLoop> loops;
+  loops.reserve(n);
+  std::vector<Session*> live;
+  std::vector<int32_t> tokens;
+  for (size_t i = 0; i < n; ++i) {
+    loops.emplace_back(sessions[i]->model().config(), *samplers[i], options[i]);
+    if (options[i].max_new_tokens <= 0) continue;
+    MM_ASSIGN_OR_RETURN(std::span<const float> logits, sessions[i]->begin(prompts[i]));
+    const int32_t token = loops[i].next(*sessions[i], logits);
+    if (token < 0) continue;
+    live.push_back(sessions[i]);
+    tokens.push_back(token);
   }
+  // Every live sequence takes its token in one batched step; the finished ones leave.
+  while (!live.empty()) {
+    MM_RETURN_IF_ERROR(Session::step_batch(live, tokens));
+    size_t kept = 0;
+    for (size_t j = 0; j < live.size(); ++j) {
+      const size_t i = size_t(std::find(sessions.begin(), sessions.end(), live[j]) - sessions.begin());
+      const int32_t token = loops[i].next(*live[j], live[j]->logits());
+      if (token < 0) continue;
+      live[kept] = live[j];
+      tokens[kept++] = token;
+    }
+    live.resize(kept);
+    tokens.resize(kept);
+  }
+  std::vector<Generation> out;
+  for (SamplingLoop& loop : loops) out.push_back(std::move(loop.generation));
+  return out;
 }
 
 }  // namespace mm

@@ -16,7 +16,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "meshmosaic/kernels/kernels.h"
 
@@ -69,13 +71,16 @@ struct CondKV {
   std::vector<float> v;  // (n_head, n_ctx, head_size)
 };
 
+struct LevelCondKV {
+  std::vector<CondKV> pre, post;  // per block
+};
+
 struct LevelState {
   int64_t ws = 0;        // window start, level-local absolute position
   int64_t n = 0;         // tokens of this level in the window so far
   int64_t capacity = 0;  // KV slots per layer
   int shorten = 0;       // K (0 for the innermost level)
   std::vector<LayerCache> pre, post;
-  std::vector<CondKV> cond_pre, cond_post;
   std::vector<float> carry;    // (K − 1, C): h(n − K + 1 … n − 1), zeros before the window start
   std::vector<float> last_up;  // (K, C): up-sampled chunks of the newest inner token
   Buffer x;                    // (rows_max, C) chunk activations
@@ -86,8 +91,15 @@ struct LevelState {
 
 }  // namespace
 
+struct ConditionKV {
+  const Model* model = nullptr;
+  int n_ctx = 0;
+  std::vector<LevelCondKV> levels;
+};
+
 struct Session::Impl {
   const Model* model = nullptr;
+  std::shared_ptr<const ConditionKV> condition;
   int nt = 1;
   DType kv_dtype = DType::f32;
   int n_ctx = 0;
@@ -151,26 +163,37 @@ struct Session::Impl {
     for (int64_t i = 0; i < rows; ++i) k::row_to_f32(wte, ids[i], x + i * C);
   }
 
-  // One decoder block on the chunk x (rows, C) of level l whose first row has window index t0.
-  // With `last_only`, only the last row continues past the self-attention K/V (the final block:
-  // the other rows' outputs are never read).
-  void block(int l, bool post, int bi, int64_t rows, int64_t t0, bool last_only) {
+  // y = x · wᵀ + b for every sequence of the batch: x and y are the sequences' buffers named by
+  // `in` / `out` (row strides ld_in / ld_out). A chunk of m > 1 rows belongs to one sequence (a
+  // prompt or a rebuild) and goes to the GEMM; single rows of any number of sequences share one
+  // read of w.
+  template <class In, class Out>
+  static void product(std::span<Impl* const> seqs, const kernels::Matrix& w, const float* bias, In in, int64_t ld_in,
+                      Out out, int64_t ld_out, int64_t m, bool accumulate = false) {
+    const int nt = seqs[0]->nt;
+    if (m > 1) {
+      k::linear(in(*seqs[0]), ld_in, w, bias, out(*seqs[0]), ld_out, int(m), nt, accumulate);
+      return;
+    }
+    std::vector<const float*> x(seqs.size());
+    std::vector<float*> y(seqs.size());
+    for (size_t i = 0; i < seqs.size(); ++i) {
+      x[i] = in(*seqs[i]);
+      y[i] = out(*seqs[i]);
+    }
+    k::matvec_batch(w, int(seqs.size()), x.data(), bias, y.data(), nt, accumulate);
+  }
+
+  // Self-attention of the chunk's rows: RoPE on q and k of all `rows`, k and v appended to the
+  // cache at window indices t0 …, then the queries from row r0 on attend to the cache.
+  void self_attention(int l, bool post, int bi, int64_t rows, int r0) {
     const DecoderConfig& d = dc();
     LevelState& st = levels[l];
-    const BlockWeights& w = post ? model->weights().decoder.levels[l].post[bi] : model->weights().decoder.levels[l].pre[bi];
     LayerCache& cache = post ? st.post[bi] : st.pre[bi];
-    const CondKV& ckv = post ? st.cond_post[bi] : st.cond_pre[bi];
-    const int C = d.n_embd, H = d.n_head, D = d.head_size, I = d.intermediate_size, half = D / 2;
-    const int64_t cap = st.capacity;
-    float* x = st.x.get();
-    float* a = this->a.get();
-    float* qkv = this->qkv.get();
-    float* att = this->att.get();
+    const int C = d.n_embd, H = d.n_head, D = d.head_size, half = D / 2;
+    const int64_t cap = st.capacity, t0 = st.n;
     const int m = int(rows);
-
-    // Self-attention: q | k | v, RoPE on q and k, k and v appended to the cache.
-    k::rmsnorm(x, w.norm_1, a, m, C, d.norm_eps, nt);
-    k::linear(a, C, w.attn_qkv, nullptr, qkv, 3 * C, m, nt);
+    float* qkv = this->qkv.get();
     const float* cos_t = st.rope_cos.get();
     const float* sin_t = st.rope_sin.get();
     unsigned char* kc = cache.k.get();
@@ -186,11 +209,8 @@ struct Session::Impl {
         f32_to_dtype(kv_dtype, row + 2 * C + h * D, D, vc + dtype_row_bytes(kv_dtype, (h * cap + slot) * D));
       }
     }
-    const int r0 = last_only ? m - 1 : 0;
-    const int nq = m - r0;
-    x += int64_t(r0) * C;
     k::AttentionArgs sa;
-    sa.n_q = nq;
+    sa.n_q = m - r0;
     sa.n_kv = int(t0 + rows);
     sa.n_head = H;
     sa.head_dim = D;
@@ -206,22 +226,24 @@ struct Session::Impl {
     sa.v = vc;
     sa.v_row = D;
     sa.v_head = cap * D;
-    sa.out = att;
+    sa.out = att.get();
     sa.out_row = C;
     sa.out_head = D;
     k::attention(sa, nt);
-    k::linear(att, C, w.attn_proj, nullptr, x, C, nq, nt, true);
+  }
 
-    // Cross-attention to the condition (K/V precomputed per block).
-    k::rmsnorm(x, w.norm_cross, a, nq, C, d.norm_eps, nt);
-    k::linear(a, C, w.cross_q, nullptr, qkv, C, nq, nt);
+  // Cross-attention of nq queries (in qkv, row stride C) to the condition's K/V of the block.
+  void cross_attention(int l, bool post, int bi, int nq) {
+    const DecoderConfig& d = dc();
+    const CondKV& ckv = post ? condition->levels[l].post[bi] : condition->levels[l].pre[bi];
+    const int C = d.n_embd, H = d.n_head, D = d.head_size;
     k::AttentionArgs ca;
     ca.n_q = nq;
     ca.n_kv = n_ctx;
     ca.n_head = H;
     ca.head_dim = D;
     ca.scale = 1.0f / std::sqrt(float(D));
-    ca.q = qkv;
+    ca.q = qkv.get();
     ca.q_row = C;
     ca.q_head = D;
     ca.k = ckv.k.data();
@@ -230,24 +252,65 @@ struct Session::Impl {
     ca.v = ckv.v.data();
     ca.v_row = D;
     ca.v_head = int64_t(n_ctx) * D;
-    ca.out = att;
+    ca.out = att.get();
     ca.out_row = C;
     ca.out_head = D;
     k::attention(ca, nt);
-    k::linear(att, C, w.cross_out, nullptr, x, C, nq, nt, true);
+  }
+
+  // One decoder block on the chunk x (rows, C) of level l of every sequence (rows > 1: one
+  // sequence). With `last_only`, only the last row continues past the self-attention K/V (the
+  // final block: the other rows' outputs are never read).
+  static void block(std::span<Impl* const> seqs, int l, bool post, int bi, int64_t rows, bool last_only) {
+    Impl& first = *seqs[0];
+    const DecoderConfig& d = first.dc();
+    const BlockWeights& w = post ? first.model->weights().decoder.levels[l].post[bi]
+                                 : first.model->weights().decoder.levels[l].pre[bi];
+    const int C = d.n_embd, I = d.intermediate_size;
+    const int r0 = last_only ? int(rows) - 1 : 0;
+    const int64_t nq = rows - r0;
+    const auto x_all = [l](Impl& s) { return s.levels[l].x.get(); };
+    const auto x = [l, r0, C](Impl& s) { return s.levels[l].x.get() + int64_t(r0) * C; };
+    const auto a = [](Impl& s) { return s.a.get(); };
+    const auto qkv = [](Impl& s) { return s.qkv.get(); };
+    const auto att = [](Impl& s) { return s.att.get(); };
+    const auto g = [](Impl& s) { return s.g.get(); };
+    const auto u = [](Impl& s) { return s.u.get(); };
+
+    // Self-attention: q | k | v, RoPE on q and k, k and v appended to the cache.
+    for (Impl* s : seqs) k::rmsnorm(x_all(*s), w.norm_1, s->a.get(), int(rows), C, d.norm_eps, s->nt);
+    product(seqs, w.attn_qkv, nullptr, a, C, qkv, 3 * C, rows);
+    for (Impl* s : seqs) s->self_attention(l, post, bi, rows, r0);
+    product(seqs, w.attn_proj, nullptr, att, C, x, C, nq, true);
+
+    // Cross-attention to the condition (K/V precomputed per block).
+    for (Impl* s : seqs) k::rmsnorm(x(*s), w.norm_cross, s->a.get(), int(nq), C, d.norm_eps, s->nt);
+    product(seqs, w.cross_q, nullptr, a, C, qkv, C, nq);
+    for (Impl* s : seqs) s->cross_attention(l, post, bi, int(nq));
+    product(seqs, w.cross_out, nullptr, att, C, x, C, nq, true);
 
     // SwiGLU: x += w3 (SiLU(w1 a) ⊙ w2 a).
-    k::rmsnorm(x, w.norm_2, a, nq, C, d.norm_eps, nt);
+    for (Impl* s : seqs) k::rmsnorm(x(*s), w.norm_2, s->a.get(), int(nq), C, d.norm_eps, s->nt);
     if (nq == 1) {
-      k::matvec_swiglu(w.mlp_w1, w.mlp_w2, a, g.get(), nt);
-      k::matvec(w.mlp_w3, g.get(), nullptr, x, nt, true);
+      std::vector<const float*> as(seqs.size());
+      std::vector<float*> gs(seqs.size());
+      for (size_t i = 0; i < seqs.size(); ++i) {
+        as[i] = seqs[i]->a.get();
+        gs[i] = seqs[i]->g.get();
+      }
+      k::matvec_swiglu_batch(w.mlp_w1, w.mlp_w2, int(seqs.size()), as.data(), gs.data(), first.nt);
     } else {
-      k::linear(a, C, w.mlp_w1, nullptr, g.get(), I, nq, nt);
-      k::linear(a, C, w.mlp_w2, nullptr, u.get(), I, nq, nt);
-      k::silu_mul(g.get(), u.get(), g.get(), int64_t(nq) * I);
-      k::linear(g.get(), I, w.mlp_w3, nullptr, x, C, nq, nt, true);
+      product(seqs, w.mlp_w1, nullptr, a, C, g, I, nq);
+      product(seqs, w.mlp_w2, nullptr, a, C, u, I, nq);
+      k::silu_mul(first.g.get(), first.u.get(), first.g.get(), nq * I);
     }
-    if (rows == 1) kv_bytes += double(dtype_row_bytes(kv_dtype, (t0 + 1) * 2 * C)) + double(n_ctx) * 2 * C * sizeof(float);
+    product(seqs, w.mlp_w3, nullptr, g, I, x, C, nq, true);
+    if (rows == 1) {
+      for (Impl* s : seqs) {
+        const int64_t t = s->levels[l].n + 1;  // keys and values in the cache after this step
+        s->kv_bytes += double(dtype_row_bytes(s->kv_dtype, t * 2 * C)) + double(s->n_ctx) * 2 * C * sizeof(float);
+      }
+    }
   }
 
   const float* h_at(const LevelState& st, int64_t t, int64_t t0) const {
@@ -257,78 +320,134 @@ struct Session::Impl {
     return st.x.get() + (t - t0) * C;
   }
 
-  // Runs `rows` new tokens of level l, held in levels[l].x, in place.
-  void run_level(int l, int64_t rows) {
-    const DecoderConfig& d = dc();
+  // Before the inner level: the groups that the chunk's `rows` new tokens complete go into
+  // `group`, the carry moves on. Returns their number m and the first one's index.
+  int64_t gather_groups(int l, int64_t rows, int64_t* j_first) {
     LevelState& st = levels[l];
-    const int64_t t0 = st.n;
-    const int64_t C = d.n_embd;
-    const int half = d.head_size / 2;
-    const bool rope_bf16 = d.rope_bf16;
-    const float* theta = model->rope_theta().data();
-    for (int64_t i = 0; i < rows; ++i) {
-      k::rope_table(st.ws + t0 + i, half, theta, rope_bf16, st.rope_cos.get() + i * half, st.rope_sin.get() + i * half);
+    const int64_t C = dc().n_embd, t0 = st.n;
+    const int K = st.shorten;
+    *j_first = (t0 + K - 1) / K;
+    const int64_t j_end = (t0 + rows - 1) / K + 1;
+    const int64_t m = std::max<int64_t>(0, j_end - *j_first);
+    float* group = st.group.get();
+    for (int64_t jj = 0; jj < m; ++jj) {
+      const int64_t j = *j_first + jj;
+      for (int s = 0; s < K; ++s) {
+        std::memcpy(group + (jj * K + s) * C, h_at(st, K * j - (K - 1) + s, t0), sizeof(float) * C);
+      }
     }
-    const HourglassLevel& lv = d.levels[l];
-    const bool has_inner = st.shorten > 0;
-    const bool final_level = l == 0;
-    for (int i = 0; i < lv.n_pre; ++i) {
-      block(l, false, i, rows, t0, final_level && !has_inner && i == lv.n_pre - 1);
+    for (int s = 0; s < K - 1; ++s) {
+      std::memcpy(carry_tmp.data() + s * C, h_at(st, t0 + rows - (K - 1) + s, t0), sizeof(float) * C);
     }
-    if (has_inner) {
-      const int K = st.shorten;
-      const LevelWeights& lw = model->weights().decoder.levels[l];
-      const int64_t j_first = (t0 + K - 1) / K;
-      const int64_t j_end = (t0 + rows - 1) / K + 1;
-      const int64_t m = std::max<int64_t>(0, j_end - j_first);
-      float* group = st.group.get();
-      for (int64_t jj = 0; jj < m; ++jj) {
-        const int64_t j = j_first + jj;
-        for (int s = 0; s < K; ++s) {
-          std::memcpy(group + (jj * K + s) * C, h_at(st, K * j - (K - 1) + s, t0), sizeof(float) * C);
-        }
-      }
-      for (int s = 0; s < K - 1; ++s) {
-        std::memcpy(carry_tmp.data() + s * C, h_at(st, t0 + rows - (K - 1) + s, t0), sizeof(float) * C);
-      }
-      std::copy(carry_tmp.begin(), carry_tmp.begin() + (K - 1) * C, st.carry.begin());
-      float* up = st.up.get();
-      if (m > 0) {
-        LevelState& inner = levels[l + 1];
-        k::linear(group, K * C, lw.down_w, lw.down_b, inner.x.get(), C, int(m), nt);
-        run_level(l + 1, m);
-        k::linear(inner.x.get(), C, lw.up_w, lw.up_b, up, K * C, int(m), nt);
-      }
-      float* x = st.x.get();
-      for (int64_t i = 0; i < rows; ++i) {
-        const int64_t t = t0 + i, j = t / K, s = t % K;
-        const float* src = j >= j_first ? up + ((j - j_first) * K + s) * C : st.last_up.data() + s * C;
-        k::add(x + i * C, src, C);
-      }
-      if (m > 0) std::memcpy(st.last_up.data(), up + (m - 1) * K * C, sizeof(float) * K * C);
-      for (int i = 0; i < lv.n_post; ++i) block(l, true, i, rows, t0, final_level && i == lv.n_post - 1);
-    }
-    st.n += rows;
+    std::copy(carry_tmp.begin(), carry_tmp.begin() + (K - 1) * C, st.carry.begin());
+    return m;
   }
 
-  // Runs tokens[first … first + rows) at level 0, in chunks of at most kChunkRows, and computes
-  // the logits of the last one.
+  // After the inner level: each new token receives its chunk of the up-sampled inner token (the
+  // m new ones in `up`, older ones in last_up).
+  void scatter_groups(int l, int64_t rows, int64_t j_first, int64_t m) {
+    LevelState& st = levels[l];
+    const int64_t C = dc().n_embd, t0 = st.n;
+    const int K = st.shorten;
+    const float* up = st.up.get();
+    float* x = st.x.get();
+    for (int64_t i = 0; i < rows; ++i) {
+      const int64_t t = t0 + i, j = t / K, s = t % K;
+      const float* src = j >= j_first ? up + ((j - j_first) * K + s) * C : st.last_up.data() + s * C;
+      k::add(x + i * C, src, C);
+    }
+    if (m > 0) std::memcpy(st.last_up.data(), up + (m - 1) * K * C, sizeof(float) * K * C);
+  }
+
+  // Runs `rows` new tokens of level l, held in levels[l].x, in place, for every sequence (rows > 1:
+  // one sequence). A sequence whose new token completes no inner group skips the inner level.
+  static void run_level(std::span<Impl* const> seqs, int l, int64_t rows) {
+    Impl& first = *seqs[0];
+    const DecoderConfig& d = first.dc();
+    const int64_t C = d.n_embd;
+    const int half = d.head_size / 2;
+    for (Impl* s : seqs) {
+      LevelState& st = s->levels[l];
+      const float* theta = s->model->rope_theta().data();
+      for (int64_t i = 0; i < rows; ++i) {
+        k::rope_table(st.ws + st.n + i, half, theta, d.rope_bf16, st.rope_cos.get() + i * half, st.rope_sin.get() + i * half);
+      }
+    }
+    const HourglassLevel& lv = d.levels[l];
+    const bool has_inner = first.levels[l].shorten > 0;
+    const bool final_level = l == 0;
+    for (int i = 0; i < lv.n_pre; ++i) block(seqs, l, false, i, rows, final_level && !has_inner && i == lv.n_pre - 1);
+    if (has_inner) {
+      const int K = first.levels[l].shorten;
+      const LevelWeights& lw = first.model->weights().decoder.levels[l];
+      std::vector<int64_t> j_first(seqs.size()), m(seqs.size());
+      std::vector<Impl*> inner;  // the sequences that run the inner level
+      for (size_t i = 0; i < seqs.size(); ++i) {
+        m[i] = seqs[i]->gather_groups(l, rows, &j_first[i]);
+        if (m[i] > 0) inner.push_back(seqs[i]);
+      }
+      if (!inner.empty()) {
+        const int64_t mi = rows > 1 ? m[0] : 1;
+        product(inner, lw.down_w, lw.down_b, [l](Impl& s) { return s.levels[l].group.get(); }, K * C,
+                [l](Impl& s) { return s.levels[l + 1].x.get(); }, C, mi);
+        run_level(inner, l + 1, mi);
+        product(inner, lw.up_w, lw.up_b, [l](Impl& s) { return s.levels[l + 1].x.get(); }, C,
+                [l](Impl& s) { return s.levels[l].up.get(); }, K * C, mi);
+      }
+      for (size_t i = 0; i < seqs.size(); ++i) seqs[i]->scatter_groups(l, rows, j_first[i], m[i]);
+      for (int i = 0; i < lv.n_post; ++i) block(seqs, l, true, i, rows, final_level && i == lv.n_post - 1);
+    }
+    for (Impl* s : seqs) s->levels[l].n += rows;
+  }
+
+  // Runs tokens[first … first + rows) of this sequence at level 0, in chunks of at most
+  // kChunkRows, and computes the logits of the last one.
   void forward(int64_t first, int64_t rows) {
-    const DecoderConfig& d = dc();
-    const int C = d.n_embd;
+    Impl* self = this;
     kv_bytes = 0.0;
     int64_t chunk = 0;
     for (int64_t done = 0; done < rows; done += chunk) {
       chunk = std::min(kChunkRows, rows - done);
       ensure_rows(chunk);
       embed(tokens.data() + first + done, chunk);
-      run_level(0, chunk);
+      run_level(std::span<Impl* const>(&self, 1), 0, chunk);
     }
-    const float* last = levels[0].x.get() + (chunk - 1) * C;
-    k::rmsnorm(last, model->weights().decoder.ln_f, a.get(), 1, C, d.norm_eps, 1);
-    k::matvec(model->weights().decoder.lm_head, a.get(), nullptr, logits.data(), nt);
+    finish(std::span<Impl* const>(&self, 1), chunk);
   }
 
+  // The newest token of every sequence (none sliding) through the decoder, one weight read for all.
+  static void forward_last(std::span<Impl* const> seqs) {
+    for (Impl* s : seqs) {
+      s->kv_bytes = 0.0;
+      s->embed(s->tokens.data() + s->tokens.size() - 1, 1);
+    }
+    run_level(seqs, 0, 1);
+    finish(seqs, 1);
+  }
+
+  // Logits of the last of the chunk's `rows` rows of every sequence.
+  static void finish(std::span<Impl* const> seqs, int64_t rows) {
+    const DecoderConfig& d = seqs[0]->dc();
+    const int C = d.n_embd;
+    for (Impl* s : seqs) k::rmsnorm(s->levels[0].x.get() + (rows - 1) * C, s->model->weights().decoder.ln_f, s->a.get(), 1, C, d.norm_eps, 1);
+    product(seqs, seqs[0]->model->weights().decoder.lm_head, nullptr, [](Impl& s) { return s.a.get(); }, C,
+            [](Impl& s) { return s.logits.data(); }, d.vocab_size, 1);
+  }
+
+  // Appends the token; a session at a slide point rebuilds its window on its own (true), the
+  // others take the plain step in forward_last (false).
+  bool push_token(int32_t token) {
+    const int64_t p = static_cast<int64_t>(tokens.size());
+    tokens.push_back(token);
+    const int64_t start = window_start(dc(), p);
+    if (start == ws0) return false;
+    // Slide: rebuild the window [start, p] from scratch in batched passes (§5.4).
+    reset_window(start);
+    forward(start, p - start + 1);
+    return true;
+  }
+
+  Status check_step(int32_t token) const;
   Status check_token(int32_t id) const {
     if (id < 0 || id >= dc().vocab_size) {
       return input_error("token id " + std::to_string(id) + " is outside the vocabulary [0, " +
@@ -343,10 +462,8 @@ Session::Session(Session&&) noexcept = default;
 Session& Session::operator=(Session&&) noexcept = default;
 Session::~Session() = default;
 
-Result<Session> Session::create(const Model& model, const Condition& condition, int n_threads, DType kv_dtype) {
-  if (kv_dtype != DType::f32 && kv_dtype != DType::f16) {
-    return usage_error(std::string("KV cache dtype ") + dtype_name(kv_dtype) + ": only f32 and f16 are supported");
-  }
+Result<std::shared_ptr<const ConditionKV>> encode_condition_kv(const Model& model, const Condition& condition,
+                                                                int n_threads) {
   const ModelConfig& config = model.config();
   const DecoderConfig& d = config.decoder;
   const int C = d.n_embd, H = d.n_head, D = d.head_size;
@@ -357,18 +474,12 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
   if (condition.n_tokens < 1 || condition.data.size() != size_t(condition.n_tokens) * C) {
     return input_error("the condition holds no tokens or is inconsistent");
   }
-  auto impl = std::make_unique<Impl>();
-  impl->model = &model;
-  impl->nt = std::max(1, n_threads);
-  impl->kv_dtype = kv_dtype;
-  impl->n_ctx = condition.n_tokens;
-  impl->zeros.assign(size_t(C), 0.0f);
-  impl->logits.assign(size_t(d.vocab_size), 0.0f);
-  int max_shorten = 1;
-  const int n_ctx = condition.n_tokens;
+  auto kv_of = std::make_shared<ConditionKV>();
+  kv_of->model = &model;
+  const int n_ctx = kv_of->n_ctx = condition.n_tokens;
   std::vector<float> kv(size_t(n_ctx) * 2 * C);  // (n_ctx, 2C) k | v
   auto make_cond = [&](const BlockWeights& w) {
-    k::linear(condition.data.data(), C, w.cross_kv, nullptr, kv.data(), 2 * C, n_ctx, impl->nt);
+    k::linear(condition.data.data(), C, w.cross_kv, nullptr, kv.data(), 2 * C, n_ctx, std::max(1, n_threads));
     CondKV ckv;
     ckv.k.resize(size_t(H) * n_ctx * D);
     ckv.v.resize(size_t(H) * n_ctx * D);
@@ -381,6 +492,38 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
     }
     return ckv;
   };
+  kv_of->levels.resize(size_t(config.n_levels()));
+  for (int l = 0; l < config.n_levels(); ++l) {
+    const LevelWeights& lw = model.weights().decoder.levels[l];
+    for (const BlockWeights& w : lw.pre) kv_of->levels[l].pre.push_back(make_cond(w));
+    for (const BlockWeights& w : lw.post) kv_of->levels[l].post.push_back(make_cond(w));
+  }
+  return std::shared_ptr<const ConditionKV>(std::move(kv_of));
+}
+
+Result<Session> Session::create(const Model& model, const Condition& condition, int n_threads, DType kv_dtype) {
+  MM_ASSIGN_OR_RETURN(std::shared_ptr<const ConditionKV> kv, encode_condition_kv(model, condition, n_threads));
+  return create(model, std::move(kv), n_threads, kv_dtype);
+}
+
+Result<Session> Session::create(const Model& model, std::shared_ptr<const ConditionKV> condition, int n_threads,
+                                DType kv_dtype) {
+  if (kv_dtype != DType::f32 && kv_dtype != DType::f16) {
+    return usage_error(std::string("KV cache dtype ") + dtype_name(kv_dtype) + ": only f32 and f16 are supported");
+  }
+  if (!condition || condition->model != &model) return internal_error("Session::create: a condition of another model");
+  const ModelConfig& config = model.config();
+  const DecoderConfig& d = config.decoder;
+  const int C = d.n_embd, H = d.n_head, D = d.head_size;
+  auto impl = std::make_unique<Impl>();
+  impl->model = &model;
+  impl->nt = std::max(1, n_threads);
+  impl->kv_dtype = kv_dtype;
+  impl->n_ctx = condition->n_ctx;
+  impl->condition = std::move(condition);
+  impl->zeros.assign(size_t(C), 0.0f);
+  impl->logits.assign(size_t(d.vocab_size), 0.0f);
+  int max_shorten = 1;
   impl->levels.resize(size_t(config.n_levels()));
   for (int l = 0; l < config.n_levels(); ++l) {
     LevelState& st = impl->levels[l];
@@ -397,8 +540,6 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
         c.v.ensure(cache_bytes);
       }
     }
-    for (const BlockWeights& w : lw.pre) st.cond_pre.push_back(make_cond(w));
-    for (const BlockWeights& w : lw.post) st.cond_post.push_back(make_cond(w));
     if (st.shorten > 0) {
       st.carry.assign(size_t(st.shorten - 1) * C, 0.0f);
       st.last_up.assign(size_t(st.shorten) * C, 0.0f);
@@ -426,22 +567,39 @@ Result<std::span<const float>> Session::begin(std::span<const int32_t> prompt) {
   return std::span<const float>(s.logits);
 }
 
+Status Session::Impl::check_step(int32_t token) const {
+  if (!started) return internal_error("Session::step called before begin");
+  MM_RETURN_IF_ERROR(check_token(token));
+  if (static_cast<int64_t>(tokens.size()) >= kMaxSequence)
+    return input_error("the sequence reached the engine's limit of " + std::to_string(kMaxSequence) + " tokens");
+  return {};
+}
+
 Result<std::span<const float>> Session::step(int32_t token) {
-  Impl& s = *impl_;
-  if (!s.started) return internal_error("Session::step called before begin");
-  MM_RETURN_IF_ERROR(s.check_token(token));
-  const int64_t p = static_cast<int64_t>(s.tokens.size());
-  if (p >= kMaxSequence) return input_error("the sequence reached the engine's limit of " + std::to_string(kMaxSequence) + " tokens");
-  s.tokens.push_back(token);
-  const int64_t start = window_start(s.dc(), p);
-  if (start != s.ws0) {
-    // Slide: rebuild the window [start, p] from scratch in one batched pass (§5.4).
-    s.reset_window(start);
-    s.forward(start, p - start + 1);
-  } else {
-    s.forward(p, 1);
+  Impl* s = impl_.get();
+  MM_RETURN_IF_ERROR(s->check_step(token));
+  if (!s->push_token(token)) Impl::forward_last(std::span<Impl* const>(&s, 1));
+  return std::span<const float>(s->logits);
+}
+
+Status Session::step_batch(std::span<Session* const> sessions, std::span<const int32_t> tokens) {
+  if (sessions.size() != tokens.size())
+    return internal_error("Session::step_batch: " + std::to_string(sessions.size()) + " sessions, " +
+                          std::to_string(tokens.size()) + " tokens");
+  std::vector<Impl*> seqs;  // every check before any session changes
+  for (size_t i = 0; i < sessions.size(); ++i) {
+    Impl* s = sessions[i]->impl_.get();
+    if (s->model != sessions[0]->impl_->model) return internal_error("Session::step_batch: sessions of different models");
+    if (std::find(seqs.begin(), seqs.end(), s) != seqs.end())
+      return internal_error("Session::step_batch: a session appears twice");
+    MM_RETURN_IF_ERROR(s->check_step(tokens[i]));
+    seqs.push_back(s);
   }
-  return std::span<const float>(s.logits);
+  std::vector<Impl*> plain;  // those that do not slide this step
+  for (size_t i = 0; i < seqs.size(); ++i)
+    if (!seqs[i]->push_token(tokens[i])) plain.push_back(seqs[i]);
+  if (!plain.empty()) Impl::forward_last(plain);
+  return {};
 }
 
 std::span<const int32_t> Session::tokens() const { return impl_->tokens; }

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 #include <vector>
 
 #include "meshmosaic/core/random.h"
@@ -327,6 +328,38 @@ TEST(PatchEngine, GeneratesAfterTheBoundaryPrefix) {
   ASSERT_TRUE(gen.ok());
   if (gen->stop == StopReason::eos) gen->tokens.pop_back();
   EXPECT_EQ(out->tokens, gen->tokens);
+}
+
+// Best of N: the candidates decoded together are each exactly the patch generated alone with that
+// sampling (seed, budget, grammar), whatever the others do, and they leave the batch at different
+// steps (EOS, budgets of 30 to 120 tokens across the slides at 90 and 135).
+TEST(PatchEngine, CandidatesAreEachTheSingleGeneration) {
+  const auto t = make_model(tiny("gru,prefix"), 20);
+  const std::vector<float> local = random_points(70, 21);
+  const std::vector<int32_t> boundary = mesh_tokens(t->config, 40, 22, 6);
+  const PatchInputs in{local.data(), 70, nullptr, 0, boundary};
+  std::vector<PatchSampling> samplings(5);
+  for (size_t i = 0; i < samplings.size(); ++i) {
+    samplings[i].sampler.seed = 100 + i;
+    samplings[i].sampler.temperature = 0.9f;
+    samplings[i].max_new_tokens = 30 + 30 * int64_t(i % 4);
+    samplings[i].grammar = i % 2 == 1;
+  }
+  for (int threads : {1, 2}) {
+    auto candidates = generate_patch_candidates(t->model, in, samplings, threads);
+    ASSERT_TRUE(candidates.ok()) << candidates.status().message();
+    ASSERT_EQ(candidates->size(), samplings.size());
+    std::set<std::vector<int32_t>> distinct;
+    for (size_t i = 0; i < samplings.size(); ++i) {
+      auto alone = generate_patch(t->model, in, samplings[i], 1);
+      ASSERT_TRUE(alone.ok());
+      EXPECT_EQ((*candidates)[i].tokens, alone->tokens) << "candidate " << i << ", " << threads << " threads";
+      EXPECT_EQ((*candidates)[i].stop, alone->stop) << "candidate " << i;
+      EXPECT_EQ((*candidates)[i].prompt_tokens, alone->prompt_tokens);
+      distinct.insert(alone->tokens);
+    }
+    EXPECT_GT(distinct.size(), 3u);  // the seeds make different candidates
+  }
 }
 
 TEST(PatchEngine, SameResultForAnyThreadCount) {

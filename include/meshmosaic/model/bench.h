@@ -4,11 +4,15 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/kernels/dtype.h"
 
 namespace mm {
+
+// Most sequences a batched figure may step together.
+constexpr int kMaxBenchBatch = 64;
 
 struct BenchOptions {
   std::string model_path;
@@ -19,6 +23,8 @@ struct BenchOptions {
   bool full_window = true;    // also time decoding near the end of a full window (needs a long prefill)
   double bandwidth_gib = 2.0; // buffer of the bandwidth measurement
   DType kv_dtype = DType::f32;   // of the KV cache: f32 | f16
+  // Batched decoding: sequences stepped together (Session::step_batch), one figure per size.
+  std::vector<int> batch_sizes;
   // Model files at least this large serve as the buffer of bandwidth passes between timed rounds
   // (smaller ones would sit in the caches and measure those).
   size_t interleave_min_bytes = size_t(1) << 30;
@@ -33,6 +39,18 @@ struct DecodeFigure {
   double bandwidth_min = 0.0;    // range of the bandwidth passes between the timed rounds (0: none)
   double bandwidth_max = 0.0;
   double cpu_share = 0.0;        // process CPU time / (wall time · threads) while timing
+};
+
+// Decoding with `batch` sequences stepped together from [BOS] (one condition K/V shared, as the
+// candidates of a patch), decode_steps steps each.
+struct BatchFigure {
+  int batch = 0;
+  double tokens_per_s = 0.0;               // aggregate: tokens of all sequences per second
+  double sequence_tokens_per_s = 0.0;      // one sequence's rate
+  double speedup = 0.0;                    // aggregate rate / the batch-1 figure's
+  double bytes_per_token = 0.0;            // weights / batch + each sequence's KV and condition
+  double flops_per_token = 0.0;            // 2 · multiply-adds of the weight products
+  double compute_fraction = 0.0;           // tokens_per_s · flops_per_token / fma_rate
 };
 
 struct BenchResult {
@@ -62,6 +80,8 @@ struct BenchResult {
   int64_t rss_file_bytes = 0;    // resident pages of the mapped model file (shared, not copied)
   int64_t rss_anon_bytes = 0;    // private memory: KV caches, scratch, condition
   int64_t model_file_bytes = 0;
+  std::vector<BatchFigure> batches;  // one per BenchOptions::batch_sizes
+  double fma_rate = 0.0;             // FLOP/s: measured peak of FMA chains on all threads (0: not measured)
 
   std::string to_json() const;
   std::string to_table() const;

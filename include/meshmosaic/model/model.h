@@ -37,6 +37,8 @@ class Model {
   // Bytes of weights one decoding step reads on average (levels below 0 run every stride-th
   // step; cross-attention K/V and the KV cache excluded), for the roofline.
   double decode_weight_bytes_per_token() const;
+  // Multiply-adds of the weight products of one decoding step, on the same average.
+  double decode_multiply_adds_per_token() const;
 
  private:
   ModelConfig config_;

@@ -72,4 +72,12 @@ std::vector<int32_t> build_patch_prompt(const ModelConfig& config, std::span<con
 Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs, const PatchSampling& sampling,
                                    int n_threads, DType kv_dtype = DType::f32);
 
+// Several candidates of one patch (best of N): the condition and its K/V encoded once, one
+// sequence per sampling (a seed each) decoded together, a weight read per step for all.
+// Candidate i is exactly what generate_patch gives for samplings[i] alone; encode_seconds and
+// decode_seconds are those of the whole batch.
+Result<std::vector<PatchOutput>> generate_patch_candidates(const Model& model, const PatchInputs& inputs,
+                                                           std::span<const PatchSampling> samplings, int n_threads,
+                                                           DType kv_dtype = DType::f32);
+
 }  // namespace mm

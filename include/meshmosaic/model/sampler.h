@@ -72,4 +72,11 @@ struct Generation {
 Result<Generation> generate(Session& session, Sampler& sampler, std::span<const int32_t> prompt,
                             const GenerateOptions& options);
 
+// The same for several sequences at once (one sampler, prompt and options each): all live
+// sequences step together (Session::step_batch), and each leaves when it ends. Every sequence's
+// generation is exactly what generate() gives it alone.
+Result<std::vector<Generation>> generate_batch(std::span<Session* const> sessions, std::span<Sampler* const> samplers,
+                                               std::span<const std::span<const int32_t>> prompts,
+                                               std::span<const GenerateOptions> options);
+
 }  // namespace mm

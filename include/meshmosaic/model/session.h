@@ -31,12 +31,23 @@ int64_t window_start(const DecoderConfig& decoder, int64_t p);
 // names the option (e.g. "--kv-type").
 Result<DType> parse_kv_dtype(std::string_view name, std::string_view option);
 
+// The cross-attention keys and values of every decoder block for one condition (the condition's
+// projections through each block's cross_kv): computed once, read by every session decoding
+// against that condition (the candidates of a patch, a retry), never modified.
+struct ConditionKV;
+// The condition may have any number of tokens (the context length is not fixed).
+Result<std::shared_ptr<const ConditionKV>> encode_condition_kv(const Model& model, const Condition& condition,
+                                                                int n_threads);
+
 class Session {
  public:
-  // Allocates the caches (they are filled lazily) and computes the condition K/V of every block.
-  // The condition may have any number of tokens (the context length is not fixed). The
-  // self-attention KV caches hold f32 or f16 (half the bytes read per step at long context; keys
-  // and values are rounded to f16 as they are stored, everything else stays f32).
+  // Allocates the caches (they are filled lazily) over the condition K/V of `model` (shared: the
+  // session keeps it alive). The self-attention KV caches hold f32 or f16 (half the bytes read per
+  // step at long context; keys and values are rounded to f16 as they are stored, everything else
+  // stays f32).
+  static Result<Session> create(const Model& model, std::shared_ptr<const ConditionKV> condition, int n_threads,
+                                DType kv_dtype = DType::f32);
+  // The same, encoding the condition's K/V for this session alone.
   static Result<Session> create(const Model& model, const Condition& condition, int n_threads,
                                 DType kv_dtype = DType::f32);
 
@@ -52,6 +63,14 @@ class Session {
   // Appends one token and returns the logits for the next one. When the new token's position
   // reaches a slide point, the window is rebuilt from the stored tokens in batched passes.
   Result<std::span<const float>> step(int32_t token);
+
+  // Advances every session by one token (tokens[i] appended to sessions[i]), each exactly as its
+  // own step() would (logits bitwise the same, at any batch size and thread count), with one
+  // read of the weights for all the sessions that take a plain step; a session whose window
+  // slides rebuilds on its own. Sessions must be distinct, started and of one Model; products run
+  // on the first one's thread count. Each one's logits() are then those of its next token. On an
+  // error no session has changed.
+  static Status step_batch(std::span<Session* const> sessions, std::span<const int32_t> tokens);
 
   // Tokens of the sequence so far (prompt included).
   std::span<const int32_t> tokens() const;
