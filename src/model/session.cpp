@@ -163,6 +163,19 @@ struct Session::Impl {
     for (int64_t i = 0; i < rows; ++i) k::row_to_f32(wte, ids[i], x + i * C);
   }
 
+  // fn(sequence, threads) for every sequence: one sequence gets all its threads; several run side
+  // by side on one thread each (every kernel gives the same result for any thread count).
+  template <class Fn>
+  static void for_each_sequence(std::span<Impl* const> seqs, Fn fn) {
+    if (seqs.size() == 1) {
+      fn(*seqs[0], seqs[0]->nt);
+      return;
+    }
+    const int n = int(seqs.size());
+#pragma omp parallel for num_threads(std::min(seqs[0]->nt, n)) schedule(dynamic, 1)
+    for (int i = 0; i < n; ++i) fn(*seqs[i], 1);
+  }
+
   // y = x · wᵀ + b for every sequence of the batch: x and y are the sequences' buffers named by
   // `in` / `out` (row strides ld_in / ld_out). A chunk of m > 1 rows belongs to one sequence (a
   // prompt or a rebuild) and goes to the GEMM; single rows of any number of sequences share one
@@ -186,7 +199,7 @@ struct Session::Impl {
 
   // Self-attention of the chunk's rows: RoPE on q and k of all `rows`, k and v appended to the
   // cache at window indices t0 …, then the queries from row r0 on attend to the cache.
-  void self_attention(int l, bool post, int bi, int64_t rows, int r0) {
+  void self_attention(int l, bool post, int bi, int64_t rows, int r0, int threads) {
     const DecoderConfig& d = dc();
     LevelState& st = levels[l];
     LayerCache& cache = post ? st.post[bi] : st.pre[bi];
@@ -198,7 +211,7 @@ struct Session::Impl {
     const float* sin_t = st.rope_sin.get();
     unsigned char* kc = cache.k.get();
     unsigned char* vc = cache.v.get();
-#pragma omp parallel for num_threads(nt) schedule(static) if (m >= 16)
+#pragma omp parallel for num_threads(threads) schedule(static) if (m >= 16)
     for (int i = 0; i < m; ++i) {
       float* row = qkv + int64_t(i) * 3 * C;
       const int64_t slot = t0 + i;
@@ -229,11 +242,11 @@ struct Session::Impl {
     sa.out = att.get();
     sa.out_row = C;
     sa.out_head = D;
-    k::attention(sa, nt);
+    k::attention(sa, threads);
   }
 
   // Cross-attention of nq queries (in qkv, row stride C) to the condition's K/V of the block.
-  void cross_attention(int l, bool post, int bi, int nq) {
+  void cross_attention(int l, bool post, int bi, int nq, int threads) {
     const DecoderConfig& d = dc();
     const CondKV& ckv = post ? condition->levels[l].post[bi] : condition->levels[l].pre[bi];
     const int C = d.n_embd, H = d.n_head, D = d.head_size;
@@ -255,7 +268,7 @@ struct Session::Impl {
     ca.out = att.get();
     ca.out_row = C;
     ca.out_head = D;
-    k::attention(ca, nt);
+    k::attention(ca, threads);
   }
 
   // One decoder block on the chunk x (rows, C) of level l of every sequence (rows > 1: one
@@ -278,19 +291,25 @@ struct Session::Impl {
     const auto u = [](Impl& s) { return s.u.get(); };
 
     // Self-attention: q | k | v, RoPE on q and k, k and v appended to the cache.
-    for (Impl* s : seqs) k::rmsnorm(x_all(*s), w.norm_1, s->a.get(), int(rows), C, d.norm_eps, s->nt);
+    for_each_sequence(seqs, [&](Impl& s, int threads) {
+      k::rmsnorm(x_all(s), w.norm_1, s.a.get(), int(rows), C, d.norm_eps, threads);
+    });
     product(seqs, w.attn_qkv, nullptr, a, C, qkv, 3 * C, rows);
-    for (Impl* s : seqs) s->self_attention(l, post, bi, rows, r0);
+    for_each_sequence(seqs, [&](Impl& s, int threads) { s.self_attention(l, post, bi, rows, r0, threads); });
     product(seqs, w.attn_proj, nullptr, att, C, x, C, nq, true);
 
     // Cross-attention to the condition (K/V precomputed per block).
-    for (Impl* s : seqs) k::rmsnorm(x(*s), w.norm_cross, s->a.get(), int(nq), C, d.norm_eps, s->nt);
+    for_each_sequence(seqs, [&](Impl& s, int threads) {
+      k::rmsnorm(x(s), w.norm_cross, s.a.get(), int(nq), C, d.norm_eps, threads);
+    });
     product(seqs, w.cross_q, nullptr, a, C, qkv, C, nq);
-    for (Impl* s : seqs) s->cross_attention(l, post, bi, int(nq));
+    for_each_sequence(seqs, [&](Impl& s, int threads) { s.cross_attention(l, post, bi, int(nq), threads); });
     product(seqs, w.cross_out, nullptr, att, C, x, C, nq, true);
 
     // SwiGLU: x += w3 (SiLU(w1 a) ⊙ w2 a).
-    for (Impl* s : seqs) k::rmsnorm(x(*s), w.norm_2, s->a.get(), int(nq), C, d.norm_eps, s->nt);
+    for_each_sequence(seqs, [&](Impl& s, int threads) {
+      k::rmsnorm(x(s), w.norm_2, s.a.get(), int(nq), C, d.norm_eps, threads);
+    });
     if (nq == 1) {
       std::vector<const float*> as(seqs.size());
       std::vector<float*> gs(seqs.size());
