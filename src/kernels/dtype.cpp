@@ -95,6 +95,31 @@ uint16_t f32_to_f16(float f) {
   return static_cast<uint16_t>(sign | r);
 }
 
+uint16_t f64_to_f16(double d) {
+  const uint64_t x = std::bit_cast<uint64_t>(d);
+  const uint16_t sign = static_cast<uint16_t>((x >> 48) & 0x8000u);
+  const uint64_t a = x & 0x7fffffffffffffffull;
+  if (a >= 0x7ff0000000000000ull) {  // inf or NaN; a NaN stays a (quiet) NaN
+    return static_cast<uint16_t>(sign | 0x7c00u | (a > 0x7ff0000000000000ull ? 0x200u | ((a >> 42) & 0x3ffu) : 0u));
+  }
+  if (a >= 0x40effe0000000000ull) return static_cast<uint16_t>(sign | 0x7c00u);  // >= 65520 rounds to inf
+  if (a < 0x3f10000000000000ull) {  // below 2^-14: f16 subnormal or zero
+    const uint64_t e = a >> 52;
+    if (e < 998) return sign;  // < 2^-25 (shift >= 54): rounds to zero
+    const uint64_t m = (a & 0xfffffffffffffull) | 0x10000000000000ull;
+    const uint64_t shift = 1051 - e;  // 43 .. 53: units of 2^-24
+    uint64_t r = m >> shift;
+    const uint64_t rem = m & ((1ull << shift) - 1);
+    const uint64_t half = 1ull << (shift - 1);
+    if (rem > half || (rem == half && (r & 1u))) ++r;
+    return static_cast<uint16_t>(sign | r);
+  }
+  uint64_t r = (a >> 42) - (1008ull << 10);  // rebias the exponent: 1023 - 15
+  const uint64_t rem = a & 0x3ffffffffffull;
+  if (rem > 0x20000000000ull || (rem == 0x20000000000ull && (r & 1u))) ++r;  // a carry is correct
+  return static_cast<uint16_t>(sign | r);
+}
+
 float bf16_to_f32(uint16_t h) { return std::bit_cast<float>(static_cast<uint32_t>(h) << 16); }
 
 uint16_t f32_to_bf16(float f) {

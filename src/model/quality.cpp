@@ -86,8 +86,8 @@ std::vector<float> pack_cloud(const std::vector<Vec3>& points, const std::vector
   const int order[3] = {2, 0, 1};
   for (size_t i = 0; i < points.size(); ++i) {
     float* row = packed.data() + i * size_t(cols);
-    for (int a = 0; a < 3; ++a) row[a] = float(_Float16(points[i][order[a]]));
-    for (int a = 0; a < std::min(3, point_feats); ++a) row[3 + a] = float(_Float16(normals[i][order[a]]));
+    for (int a = 0; a < 3; ++a) row[a] = round_to_f16(points[i][order[a]]);
+    for (int a = 0; a < std::min(3, point_feats); ++a) row[3 + a] = round_to_f16(normals[i][order[a]]);
   }
   return packed;
 }

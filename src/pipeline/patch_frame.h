@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "meshmosaic/core/random.h"
+#include "meshmosaic/kernels/dtype.h"
 #include "meshmosaic/mesh/mesh.h"
 #include "meshmosaic/mesh/preprocess.h"
 #include "meshmosaic/pipeline/assemble.h"
@@ -59,8 +60,8 @@ inline std::vector<float> pack_points(const SurfaceSamples& samples, const Simil
   for (size_t i = 0; i < samples.points.size(); ++i) {
     const Vec3 p = t.apply(samples.points[i]);
     for (int a = 0; a < 3; ++a) {
-      packed[6 * i + a] = static_cast<float>(static_cast<_Float16>(p[order[a]]));
-      packed[6 * i + 3 + a] = static_cast<float>(static_cast<_Float16>(samples.normals[i][order[a]]));
+      packed[6 * i + a] = round_to_f16(p[order[a]]);
+      packed[6 * i + 3 + a] = round_to_f16(samples.normals[i][order[a]]);
     }
   }
   return packed;

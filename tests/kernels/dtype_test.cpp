@@ -25,9 +25,8 @@ double f16_value(uint16_t h) {
 
 // Reference round-to-nearest-even of a finite float to f16, by searching the representable
 // neighbours in double precision.
-uint16_t f16_reference(float f) {
-  const double x = f;
-  const uint16_t sign = std::signbit(f) ? 0x8000 : 0;
+uint16_t f16_reference(double x) {
+  const uint16_t sign = std::signbit(x) ? 0x8000 : 0;
   const double a = std::fabs(x);
   if (a >= 65520.0) return sign | 0x7c00;
   // Largest f16 magnitude <= a.
@@ -77,6 +76,64 @@ TEST(Dtype, F16RoundingMatchesReference) {
   EXPECT_EQ(f32_to_f16(-std::numeric_limits<float>::infinity()), 0xfc00);
   EXPECT_EQ(f32_to_f16(-0.0f), 0x8000);
 }
+
+TEST(Dtype, F64ToF16RoundsOnceToNearestEven) {
+  Rng rng(11);
+  for (int i = 0; i < 200000; ++i) {
+    // Full 53-bit mantissas, so values between f32 neighbours are exercised too.
+    const double mag = std::ldexp(rng.uniform(), static_cast<int>(rng.below(50)) - 30);
+    const double d = (rng.next_u64() & 1) ? -mag : mag;
+    ASSERT_EQ(f64_to_f16(d), f16_reference(d)) << d;
+  }
+  // Every tie between neighbouring finite f16 values, and the doubles just either side of it.
+  for (uint16_t lo = 0; lo < 0x7bff; ++lo) {
+    const double mid = 0.5 * (f16_value(lo) + f16_value(static_cast<uint16_t>(lo + 1)));
+    const uint16_t even = (lo & 1) ? static_cast<uint16_t>(lo + 1) : lo;
+    ASSERT_EQ(f64_to_f16(mid), even) << lo;
+    ASSERT_EQ(f64_to_f16(std::nextafter(mid, 0.0)), lo) << lo;
+    ASSERT_EQ(f64_to_f16(std::nextafter(mid, 1e9)), lo + 1) << lo;
+    ASSERT_EQ(f64_to_f16(-mid), 0x8000 | even) << lo;
+  }
+  // Rounding through f32 first would round twice: 1 + 2^-11 + 2^-40 is above the tie, but its
+  // nearest f32 is the tie itself, which then goes to even.
+  const double above_tie = 1.0 + 0x1.0p-11 + 0x1.0p-40;
+  EXPECT_EQ(f64_to_f16(above_tie), 0x3c01);
+  EXPECT_EQ(f32_to_f16(static_cast<float>(above_tie)), 0x3c00);
+  EXPECT_EQ(f64_to_f16(65519.99), 0x7bff);
+  EXPECT_EQ(f64_to_f16(65520.0), 0x7c00);
+  EXPECT_EQ(f64_to_f16(1e300), 0x7c00);
+  EXPECT_EQ(f64_to_f16(0x1.0p-25), 0x0000);
+  EXPECT_EQ(f64_to_f16(0x1.0p-25 + 0x1.0p-60), 0x0001);
+  EXPECT_EQ(f64_to_f16(1e-300), 0x0000);
+  EXPECT_EQ(f64_to_f16(-0.0), 0x8000);
+  EXPECT_EQ(f64_to_f16(-std::numeric_limits<double>::infinity()), 0xfc00);
+  EXPECT_TRUE(std::isnan(round_to_f16(std::numeric_limits<double>::quiet_NaN())));
+}
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__FLT16_MAX__)
+// The point packing used a cast to _Float16, which g++ supports on every x86-64 CPU (clang only
+// with AVX-512 FP16): the portable conversion must give the same bits on every input.
+TEST(Dtype, F64ToF16MatchesFloat16Cast) {
+  Rng rng(13);
+  const auto cast = [](double d) { return std::bit_cast<uint16_t>(static_cast<_Float16>(d)); };
+  for (int i = 0; i < 2000000; ++i) {
+    double d;
+    if (i % 2) {
+      d = std::bit_cast<double>(rng.next_u64());  // any double at all
+    } else {
+      const double mag = std::ldexp(rng.uniform(), static_cast<int>(rng.below(60)) - 40);
+      d = (rng.next_u64() & 1) ? -mag : mag;
+    }
+    if (std::isnan(d)) continue;
+    ASSERT_EQ(f64_to_f16(d), cast(d)) << d;
+  }
+  for (uint16_t lo = 0; lo < 0x7bff; ++lo) {
+    const double mid = 0.5 * (f16_value(lo) + f16_value(static_cast<uint16_t>(lo + 1)));
+    for (double d : {mid, std::nextafter(mid, 0.0), std::nextafter(mid, 1e9), -mid})
+      ASSERT_EQ(f64_to_f16(d), cast(d)) << d;
+  }
+}
+#endif
 
 TEST(Dtype, Bf16) {
   EXPECT_EQ(f32_to_bf16(1.0f), 0x3f80);

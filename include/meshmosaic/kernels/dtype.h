@@ -45,6 +45,11 @@ float f16_to_f32(uint16_t h);
 uint16_t f32_to_f16(float f);
 float bf16_to_f32(uint16_t h);
 uint16_t f32_to_bf16(float f);
+// f64 -> f16 rounded once, to nearest even (going through f32 would round twice); same NaN and
+// overflow rules as f32_to_f16. What a cast of a double to _Float16 gives, without needing the type.
+uint16_t f64_to_f16(double d);
+// d rounded to the nearest f16 value, returned as f32 (the point-cloud packing, spec B.1).
+inline float round_to_f16(double d) { return f16_to_f32(f64_to_f16(d)); }
 
 // n elements of `dtype` at src -> n floats at dst (for q8_0, n is a multiple of 32 and src
 // holds n/32 blocks). Any alignment of src is fine.
