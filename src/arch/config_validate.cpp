@@ -5,6 +5,7 @@
 
 #include "config_schema.h"
 #include "meshmosaic/arch/config.h"
+#include "meshmosaic/core/printable.h"
 
 namespace mm {
 
@@ -20,21 +21,6 @@ Status range_error(const std::string& field, long long value, long long lo, long
 Status check_range(const std::string& field, long long value, long long lo, long long hi) {
   if (value < lo || value > hi) return range_error(field, value, lo, hi);
   return {};
-}
-
-// `s` for a message: control characters escaped, so that the message stays one line.
-std::string printable(const std::string& s) {
-  std::string out;
-  for (const unsigned char ch : s) {
-    if (ch >= 0x20 && ch != 0x7f) {
-      out += static_cast<char>(ch);
-    } else {
-      char buf[8];
-      std::snprintf(buf, sizeof(buf), "\\x%02x", ch);
-      out += buf;
-    }
-  }
-  return out;
 }
 
 // Checks each row's simple range, in table order; stops at the first error.

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "meshmosaic/core/atomic_file.h"
+#include "meshmosaic/core/printable.h"
 #include "meshmosaic/model/encoder.h"
 #include "meshmosaic/model/loader.h"
 #include "meshmosaic/model/patch_engine.h"
@@ -54,7 +55,7 @@ Result<std::vector<float>> read_points_text(const std::string& path, int n_colum
       const auto r = std::from_chars(start, e, v);
       if (r.ec != std::errc() || (r.ptr < e && *r.ptr != ' ' && *r.ptr != '\t' && *r.ptr != '\r')) {
         return input_error(path + ":" + std::to_string(line_no) + ": not a number: '" +
-                           std::string(p, std::min<size_t>(size_t(e - p), 32)) + "'");
+                           printable(std::string_view(p, size_t(e - p)), 32) + "'");
       }
       if (!std::isfinite(v)) return input_error(path + ":" + std::to_string(line_no) + ": non-finite value");
       if (++n > n_columns) break;

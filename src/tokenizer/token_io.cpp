@@ -9,6 +9,7 @@
 #include <system_error>
 
 #include "meshmosaic/core/atomic_file.h"
+#include "meshmosaic/core/printable.h"
 
 namespace mm {
 namespace {
@@ -39,10 +40,7 @@ Result<std::vector<Token>> parse_tokens(std::string_view text, const std::string
     bool ok = !digits.empty();
     for (char c : digits) ok = ok && c >= '0' && c <= '9';
     if (!ok) {
-      std::string shown(word.substr(0, 32));
-      for (char& c : shown) {
-        if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) c = '?';
-      }
+      const std::string shown = printable(word, 32);
       return input_error(source + ": line " + std::to_string(line) + ": token " +
                          std::to_string(tokens.size()) + " is not an integer: '" + shown + "'");
     }

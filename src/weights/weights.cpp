@@ -13,6 +13,8 @@
 #include <set>
 #include <unordered_map>
 
+#include "meshmosaic/core/printable.h"
+
 namespace mm {
 
 namespace {
@@ -66,7 +68,7 @@ Result<json> parse_header_json(const char* text, size_t size) {
         break;
       case json::parse_event_t::key:
         if (!keys.empty() && !keys.back().insert(parsed.get<std::string>()).second) {
-          throw JsonLimit{"repeated key \"" + parsed.get<std::string>() + "\""};
+          throw JsonLimit{"repeated key \"" + printable(parsed.get<std::string>()) + "\""};
         }
         break;
       default:
@@ -83,7 +85,7 @@ Result<json> parse_header_json(const char* text, size_t size) {
     std::string what = e.what();
     const size_t close = what.find("] ");
     if (close != std::string::npos) what = what.substr(close + 2);
-    return model_error("JSON header: invalid JSON: " + what);
+    return model_error("JSON header: invalid JSON: " + printable(what, what.size()));
   } catch (const std::exception& e) {
     return model_error(std::string("JSON header: ") + e.what());
   }
@@ -257,7 +259,7 @@ Status parse_mmw(const unsigned char* data, uint64_t size, Weights::Impl& impl) 
     auto dtype_it = t.find("dtype");
     if (dtype_it == t.end() || !dtype_it->is_string()) return fail(tw + ": dtype missing or not a string");
     const auto dtype = parse_dtype(dtype_it->get<std::string>());
-    if (!dtype) return fail(tw + ": unknown dtype \"" + dtype_it->get<std::string>() + "\" (known: f32, f16, bf16, q8_0)");
+    if (!dtype) return fail(tw + ": unknown dtype \"" + printable(dtype_it->get<std::string>()) + "\" (known: f32, f16, bf16, q8_0)");
 
     auto shape_it = t.find("shape");
     if (shape_it == t.end() || !shape_it->is_array()) return fail(tw + ": shape missing or not an array");

@@ -37,6 +37,10 @@ TEST(TokenIo, RejectsNonIntegersWithPosition) {
   auto t = parse_tokens("1 2\n3 4\n5 oops", "f");
   ASSERT_FALSE(t.ok());
   EXPECT_EQ(t.status().message(), "f: line 3: token 5 is not an integer: 'oops'");
+  // Control bytes are shown escaped, as every reader quotes file content.
+  auto esc = parse_tokens(std::string("1 \x1b[2J\x00", 7), "f");
+  ASSERT_FALSE(esc.ok());
+  EXPECT_EQ(esc.status().message(), "f: line 1: token 1 is not an integer: '\\x1b[2J\\x00'");
 }
 
 TEST(TokenIo, FormatsOneLine) {

@@ -7,6 +7,8 @@
 #include <string>
 #include <utility>
 
+#include "meshmosaic/core/printable.h"  // file content quoted in a message goes through printable()
+
 namespace mm {
 
 // Each code maps to one documented process exit code (README "Exit codes").

@@ -35,7 +35,7 @@ Result<std::vector<int32_t>> read_label_file(const std::string& path, size_t n_f
       used = 0;
     }
     if (used != word.size() || value < 0 || value > INT32_MAX)
-      return input_error(path + ": line " + std::to_string(line_number) + ": '" + word +
+      return input_error(path + ": line " + std::to_string(line_number) + ": '" + printable(word) +
                          "' is not a non-negative integer label");
     if (labels.size() >= n_faces)
       return input_error(path + ": more labels than the mesh's " + std::to_string(n_faces) + " faces");
