@@ -109,6 +109,12 @@ Status finish_mesh(const std::string& path, Mesh& mesh, const ReadOptions& optio
 Result<Mesh> read_mesh(const std::string& path, const ReadOptions& options) {
   MM_ASSIGN_OR_RETURN(const MeshFormat format, mesh_format_from_path(path));
   MM_ASSIGN_OR_RETURN(const std::string data, mesh_io::read_file(path));
+  return read_mesh_data(data, format, path, options);
+}
+
+Result<Mesh> read_mesh_data(std::string_view data, MeshFormat format, const std::string& path,
+                            const ReadOptions& options) {
+  if (data.empty()) return input_error(path + ": empty file");
   Mesh mesh;
   Status status;
   try {

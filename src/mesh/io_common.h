@@ -9,6 +9,7 @@
 #include <string_view>
 #include <vector>
 
+#include "meshmosaic/core/printable.h"
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/mesh/mesh.h"
@@ -60,10 +61,20 @@ inline size_t split_words(std::string_view line, std::string_view* words, size_t
   return n;
 }
 
+// A finite number: "nan" and "inf" are refused where they are read, never stored.
 inline bool parse_double(std::string_view s, double& out) {
   if (!s.empty() && s.front() == '+') s.remove_prefix(1);
   const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), out);
-  return ec == std::errc() && ptr == s.data() + s.size();
+  return ec == std::errc() && ptr == s.data() + s.size() && std::isfinite(out);
+}
+
+// Why parse_double refused `s`, for a message.
+inline std::string number_problem(std::string_view s) {
+  double v;
+  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+  if (ec == std::errc() && ptr == s.data() + s.size()) return "NaN or infinite value '" + printable(s) + "'";
+  return "malformed number '" + printable(s) + "'";
 }
 
 inline bool parse_int64(std::string_view s, int64_t& out) {

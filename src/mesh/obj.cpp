@@ -28,9 +28,10 @@ Status read_obj(const std::string& path, std::string_view text, Mesh& mesh, cons
     if (line[0] == 'v') {
       const size_t n = split_words(line.substr(2), words, 3);
       Vec3 p;
-      if (n < 3 || !parse_double(words[0], p[0]) || !parse_double(words[1], p[1]) ||
-          !parse_double(words[2], p[2]))
-        return obj_error(path, cursor.line(), "malformed vertex");
+      if (n < 3) return obj_error(path, cursor.line(), "malformed vertex");
+      for (int a = 0; a < 3; ++a)
+        if (!parse_double(words[a], p[a]))
+          return obj_error(path, cursor.line(), "malformed vertex: " + number_problem(words[a]));
       mesh.vertices.push_back(p);
     } else if (line[0] == 'f') {
       corners.clear();
@@ -45,7 +46,7 @@ Status read_obj(const std::string& path, std::string_view text, Mesh& mesh, cons
         corner = corner.substr(0, corner.find('/'));
         int64_t index;
         if (!parse_int64(corner, index) || index == 0)
-          return obj_error(path, cursor.line(), "malformed face index '" + std::string(corner) + "'");
+          return obj_error(path, cursor.line(), "malformed face index '" + printable(corner) + "'");
         // Negative indices count back from the last vertex read so far (OBJ rule).
         const int64_t resolved = index > 0 ? index - 1 : static_cast<int64_t>(mesh.vertices.size()) + index;
         if (resolved < 0 || resolved > INT32_MAX)

@@ -60,7 +60,8 @@ Status read_off(const std::string& path, std::string_view text, Mesh& mesh, cons
     for (int a = 0; a < 3; ++a) {
       if (!words.next(word)) return input_error(path + ": truncated OFF file (vertex " + std::to_string(i) + ")");
       if (!parse_double(word, p[a]))
-        return input_error(path + ": line " + std::to_string(words.line()) + ": malformed vertex");
+        return input_error(path + ": line " + std::to_string(words.line()) + ": malformed vertex: " +
+                           number_problem(word));
     }
     mesh.vertices.push_back(p);
     words.skip_line();
@@ -77,7 +78,7 @@ Status read_off(const std::string& path, std::string_view text, Mesh& mesh, cons
       if (!words.next(word)) return input_error(path + ": truncated OFF file (face " + std::to_string(f) + ")");
       if (!parse_int64(word, index) || index < 0 || index > INT32_MAX)
         return input_error(path + ": line " + std::to_string(words.line()) + ": bad face index '" +
-                           std::string(word) + "'");
+                           printable(word) + "'");
       corners.push_back(static_cast<int32_t>(index));
     }
     append_fan(corners.data(), corners.size(), mesh.faces);

@@ -58,8 +58,17 @@ class PlyReader {
   PlyReader(std::string_view body, PlyFormat format) : body_(body), format_(format) {}
 
   size_t remaining() const { return body_.size() - pos_; }
+  // The last failed read found a number, but NaN or infinite (refused where it is read).
+  bool non_finite() const { return non_finite_; }
 
   bool read(PlyType type, double& out) {
+    if (!read_any(type, out)) return false;
+    non_finite_ = !std::isfinite(out);
+    return !non_finite_;
+  }
+
+ private:
+  bool read_any(PlyType type, double& out) {
     if (format_ == PlyFormat::ascii) return read_ascii(out);
     const size_t n = ply_type_size(type);
     if (remaining() < n) return false;
@@ -80,17 +89,22 @@ class PlyReader {
     return true;
   }
 
- private:
   bool read_ascii(double& out) {
     while (pos_ < body_.size() && std::isspace(static_cast<unsigned char>(body_[pos_]))) ++pos_;
     const size_t start = pos_;
     while (pos_ < body_.size() && !std::isspace(static_cast<unsigned char>(body_[pos_]))) ++pos_;
-    return pos_ > start && parse_double(body_.substr(start, pos_ - start), out);
+    if (pos_ == start) return false;
+    // parse_double refuses NaN and infinity; read them here so that read() names the problem.
+    std::string_view word = body_.substr(start, pos_ - start);
+    if (!word.empty() && word.front() == '+') word.remove_prefix(1);
+    const auto [ptr, ec] = std::from_chars(word.data(), word.data() + word.size(), out);
+    return ec == std::errc() && ptr == word.data() + word.size();
   }
 
   std::string_view body_;
   PlyFormat format_;
   size_t pos_ = 0;
+  bool non_finite_ = false;
 };
 
 Status ply_error(const std::string& path, const std::string& what) { return input_error(path + ": " + what); }
@@ -120,13 +134,13 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
       if (words[1] == "ascii") format = PlyFormat::ascii;
       else if (words[1] == "binary_little_endian") format = PlyFormat::binary_le;
       else if (words[1] == "binary_big_endian") format = PlyFormat::binary_be;
-      else return ply_error(path, "unknown PLY format '" + std::string(words[1]) + "'");
+      else return ply_error(path, "unknown PLY format '" + printable(words[1]) + "'");
     } else if (key == "element") {
       int64_t count;
       if (n < 3 || !parse_int64(words[2], count) || count < 0)
         return ply_error(path, "malformed PLY element line");
       if (static_cast<uint64_t>(count) > options.max_elements)
-        return ply_error(path, "PLY header claims " + std::to_string(count) + " " + std::string(words[1]) +
+        return ply_error(path, "PLY header claims " + std::to_string(count) + " '" + printable(words[1]) + "'" +
                                    " elements, more than the limit");
       elements.push_back({std::string(words[1]), static_cast<uint64_t>(count), {}});
     } else if (key == "property") {
@@ -139,14 +153,14 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
         prop = {std::string(words[4]), *item_type, true, *count_type};
       } else if (n >= 3) {
         const auto type = parse_ply_type(words[1]);
-        if (!type) return ply_error(path, "unknown PLY property type '" + std::string(words[1]) + "'");
+        if (!type) return ply_error(path, "unknown PLY property type '" + printable(words[1]) + "'");
         prop = {std::string(words[2]), *type, false, PlyType::u8};
       } else {
         return ply_error(path, "malformed PLY property line");
       }
       elements.back().properties.push_back(prop);
     } else {
-      return ply_error(path, "unexpected PLY header line '" + std::string(line.substr(0, 40)) + "'");
+      return ply_error(path, "unexpected PLY header line '" + printable(line, 40) + "'");
     }
   }
   if (!header_done) return ply_error(path, "truncated PLY header (no end_header)");
@@ -156,6 +170,12 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
   std::vector<int32_t> corners;
   bool have_vertices = false;
   for (const PlyElement& element : elements) {
+    const bool is_vertex = element.name == "vertex";
+    const bool is_face = element.name == "face";
+    const std::string shown = "'" + printable(element.name) + "'";
+    // An element without properties has nothing to read, whatever its count: skip it without a
+    // loop (a count of 2^31 would otherwise spin for seconds per header line).
+    if (element.properties.empty() && !is_vertex && !is_face) continue;
     // Even an empty item needs a byte (ascii) or its fixed-size fields (binary): refuse counts the
     // remaining bytes cannot hold before reserving anything.
     size_t min_item_bytes = std::max<size_t>(1, 2 * element.properties.size());  // "0 " per value
@@ -165,10 +185,8 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
         min_item_bytes += p.is_list ? ply_type_size(p.count_type) : ply_type_size(p.type);
     }
     if (min_item_bytes > 0 && element.count > reader.remaining() / min_item_bytes)
-      return ply_error(path, "truncated PLY file: " + element.name + " element claims " +
+      return ply_error(path, "truncated PLY file: " + shown + " element claims " +
                                  std::to_string(element.count) + " items");
-    const bool is_vertex = element.name == "vertex";
-    const bool is_face = element.name == "face";
     int xyz[3] = {-1, -1, -1}, rgb[3] = {-1, -1, -1}, index_prop = -1;
     for (size_t k = 0; k < element.properties.size(); ++k) {
       const std::string& name = element.properties[k].name;
@@ -188,7 +206,13 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
     }
     if (is_face && index_prop < 0) return ply_error(path, "PLY face element has no vertex_indices list");
     const bool has_colors = is_face && rgb[0] >= 0 && rgb[1] >= 0 && rgb[2] >= 0;
-    for (uint64_t item = 0; item < element.count; ++item) {
+    uint64_t item = 0;
+    const auto read_error = [&] {
+      if (reader.non_finite())
+        return ply_error(path, shown + " " + std::to_string(item) + " holds a NaN or infinite value");
+      return ply_error(path, "truncated PLY file in " + shown);
+    };
+    for (; item < element.count; ++item) {
       Vec3 p = Vec3::Zero();
       Rgb color = {0, 0, 0};
       corners.clear();
@@ -196,13 +220,13 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
         const PlyProperty& prop = element.properties[k];
         if (prop.is_list) {
           double count;
-          if (!reader.read(prop.count_type, count)) return ply_error(path, "truncated PLY file in " + element.name);
+          if (!reader.read(prop.count_type, count)) return read_error();
           if (!(count >= 0) || count > static_cast<double>(reader.remaining()))
-            return ply_error(path, "bad PLY list length in " + element.name + " " + std::to_string(item));
+            return ply_error(path, "bad PLY list length in " + shown + " " + std::to_string(item));
           const size_t len = static_cast<size_t>(count);
           for (size_t c = 0; c < len; ++c) {
             double value;
-            if (!reader.read(prop.type, value)) return ply_error(path, "truncated PLY file in " + element.name);
+            if (!reader.read(prop.type, value)) return read_error();
             if (static_cast<int>(k) == index_prop) {
               if (!(value >= 0) || value > INT32_MAX || value != static_cast<double>(static_cast<int64_t>(value)))
                 return ply_error(path, "face " + std::to_string(item) + " has an invalid vertex index");
@@ -211,7 +235,7 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
           }
         } else {
           double value;
-          if (!reader.read(prop.type, value)) return ply_error(path, "truncated PLY file in " + element.name);
+          if (!reader.read(prop.type, value)) return read_error();
           for (int a = 0; a < 3; ++a) {
             if (static_cast<int>(k) == xyz[a]) p[a] = value;
             if (has_colors && static_cast<int>(k) == rgb[a])

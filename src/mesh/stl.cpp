@@ -24,11 +24,13 @@ Status read_stl_binary(const std::string& path, std::string_view data, Mesh& mes
     const char* record = data.data() + 84 + 50 * static_cast<size_t>(t);
     float xyz[9];
     std::memcpy(xyz, record + 12, sizeof(xyz));
+    for (float x : xyz)
+      if (!std::isfinite(x))
+        return input_error(path + ": triangle " + std::to_string(t) + " has a NaN or infinite coordinate");
     const int32_t base = static_cast<int32_t>(mesh.vertices.size());
     for (int c = 0; c < 3; ++c) mesh.vertices.emplace_back(xyz[3 * c], xyz[3 * c + 1], xyz[3 * c + 2]);
     mesh.faces.push_back({base, base + 1, base + 2});
   }
-  (void)path;
   return {};
 }
 
@@ -40,7 +42,7 @@ Status read_stl_ascii(const std::string& path, std::string_view text, Mesh& mesh
   while (cursor.next_line(line)) {
     const size_t n = split_words(line, words, 4);
     if (n == 0) continue;
-    const auto at = [&](const char* what) {
+    const auto at = [&](const std::string& what) {
       return input_error(path + ": line " + std::to_string(cursor.line()) + ": " + what);
     };
     if (words[0] == "facet") {
@@ -50,8 +52,9 @@ Status read_stl_ascii(const std::string& path, std::string_view text, Mesh& mesh
     } else if (words[0] == "vertex") {
       if (!in_facet) return at("vertex outside a facet");
       Vec3 p;
-      if (n < 4 || !parse_double(words[1], p[0]) || !parse_double(words[2], p[1]) || !parse_double(words[3], p[2]))
-        return at("malformed vertex");
+      if (n < 4) return at("malformed vertex");
+      for (int a = 0; a < 3; ++a)
+        if (!parse_double(words[1 + a], p[a])) return at("malformed vertex: " + number_problem(words[1 + a]));
       corners.push_back(static_cast<int32_t>(mesh.vertices.size()));
       mesh.vertices.push_back(p);
       if (mesh.vertices.size() > options.max_elements) return input_error(path + ": too many elements");

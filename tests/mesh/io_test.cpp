@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <draco/compression/encode.h>
+#include <draco/mesh/mesh.h>
+
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -15,6 +19,7 @@ namespace {
 using testing_util::data_path;
 using testing_util::TempDir;
 using testing_util::write_bytes;
+using namespace std::string_literals;
 
 const char* kAllMeshes[] = {"spot.obj", "spot_quads.obj", "bunny.obj", "teapot.obj", "suzanne.obj", "boat.obj"};
 
@@ -294,6 +299,226 @@ TEST(MeshIoBadInput, FlippedBytesNeverCrash) {
       }
     }
   }
+}
+
+// ---- findings of the first fuzz campaign (docs/fuzzing.md), one regression test each ----
+
+std::string binary_triangle_ply(const std::string& extra_header) {
+  std::string s = "ply\nformat binary_little_endian 1.0\n" + extra_header +
+                  "element vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                  "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  const float coords[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  s.append(reinterpret_cast<const char*>(coords), sizeof(coords));
+  s += '\x03';
+  const int32_t idx[3] = {0, 1, 2};
+  s.append(reinterpret_cast<const char*>(idx), sizeof(idx));
+  return s;
+}
+
+// Finding 1: an element with no properties takes no bytes, so the size check did not bound its
+// count, and the reader looped 2^31 times per such element (8 s each).
+TEST(MeshIoFuzzFindings, PlyElementsWithoutPropertiesAreSkippedAtOnce) {
+  TempDir dir;
+  std::string junk;
+  for (int k = 0; k < 100; ++k) junk += "element junk" + std::to_string(k) + " 2147483647\n";
+  write_bytes(dir.file("j.ply"), binary_triangle_ply(junk));
+  const auto start = std::chrono::steady_clock::now();
+  auto mesh = read_mesh(dir.file("j.ply"));
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_EQ(mesh->n_faces(), 1u);
+  EXPECT_LT(seconds, 1.0);
+}
+
+// Finding 2: a NaN colour was clamped and cast to uint8_t (undefined), and accepted.
+TEST(MeshIoFuzzFindings, PlyNanAndInfinityAreRefusedWhereRead) {
+  TempDir dir;
+  const std::string ascii_header =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+      "element face 1\nproperty list uchar int vertex_indices\nproperty uchar red\nproperty uchar green\n"
+      "property uchar blue\nend_header\n0 0 0\n1 0 0\n0 1 0\n";
+  for (const char* bad : {"nan", "-nan", "inf", "-inf", "infinity"}) {
+    write_bytes(dir.file("c.ply"), ascii_header + "3 0 1 2 " + bad + " 0 0\n");
+    auto mesh = read_mesh(dir.file("c.ply"));
+    ASSERT_FALSE(mesh.ok()) << bad;
+    EXPECT_EQ(mesh.status().code(), ErrorCode::bad_input);
+    EXPECT_NE(mesh.status().message().find("'face' 0 holds a NaN or infinite value"), std::string::npos)
+        << mesh.status().message();
+  }
+  write_bytes(dir.file("c.ply"), ascii_header + "3 0 1 2 255 0 7\n");
+  auto good = read_mesh(dir.file("c.ply"));
+  ASSERT_TRUE(good.ok()) << good.status().message();
+  EXPECT_EQ(good->face_colors.at(0), (Rgb{255, 0, 7}));
+
+  // Binary: a float colour holding NaN, and a vertex coordinate holding infinity.
+  std::string binary =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 1\nproperty list uchar int vertex_indices\nproperty float red\n"
+      "property float green\nproperty float blue\nend_header\n";
+  const float coords[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  binary.append(reinterpret_cast<const char*>(coords), sizeof(coords));
+  binary += '\x03';
+  const int32_t idx[3] = {0, 1, 2};
+  binary.append(reinterpret_cast<const char*>(idx), sizeof(idx));
+  const float rgb[3] = {std::numeric_limits<float>::quiet_NaN(), 0, 0};
+  binary.append(reinterpret_cast<const char*>(rgb), sizeof(rgb));
+  write_bytes(dir.file("b.ply"), binary);
+  auto nan_colour = read_mesh(dir.file("b.ply"));
+  ASSERT_FALSE(nan_colour.ok());
+  EXPECT_NE(nan_colour.status().message().find("NaN or infinite"), std::string::npos);
+  std::string inf_vertex = binary;
+  const float inf = std::numeric_limits<float>::infinity();
+  std::memcpy(inf_vertex.data() + inf_vertex.find("end_header\n") + 11 + 4, &inf, 4);
+  write_bytes(dir.file("v.ply"), inf_vertex);
+  auto inf_coord = read_mesh(dir.file("v.ply"));
+  ASSERT_FALSE(inf_coord.ok());
+  EXPECT_NE(inf_coord.status().message().find("'vertex' 0 holds a NaN or infinite value"), std::string::npos)
+      << inf_coord.status().message();
+}
+
+// The text readers refuse them at the number, with the word quoted.
+TEST(MeshIoFuzzFindings, TextReadersRefuseNanWhereRead) {
+  TempDir dir;
+  const std::pair<const char*, const char*> cases[] = {
+      {"n.obj", "v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n"},
+      {"n.off", "OFF\n3 1 0\n0 0 0\n1 -inf 0\n0 1 0\n3 0 1 2\n"},
+      {"n.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 NaN 0\nvertex 0 1 0\nendloop\n"
+                "endfacet\nendsolid s\n"},
+  };
+  for (const auto& [file, bytes] : cases) {
+    write_bytes(dir.file(file), bytes);
+    auto mesh = read_mesh(dir.file(file));
+    ASSERT_FALSE(mesh.ok()) << file;
+    EXPECT_NE(mesh.status().message().find("line "), std::string::npos) << mesh.status().message();
+    EXPECT_NE(mesh.status().message().find("NaN or infinite value"), std::string::npos) << mesh.status().message();
+  }
+}
+
+std::string varint(uint64_t v) {
+  std::string out;
+  do {
+    const uint8_t byte = static_cast<uint8_t>(v & 0x7f);
+    v >>= 7;
+    out += static_cast<char>(v ? byte | 0x80 : byte);
+  } while (v);
+  return out;
+}
+
+// Finding 3: a few bytes of Draco header declaring 4e8 faces made the edgebreaker decoder
+// allocate gigabytes before any of our limits were checked.
+TEST(MeshIoFuzzFindings, DracoDeclaredCountsAreBoundedByTheFileSize) {
+  TempDir dir;
+  // Draco 2.2 mesh, edgebreaker, no flags; standard traversal; then vertices, faces, attribute
+  // data, symbols and split symbols, consistent enough to pass Draco's own checks.
+  std::string bomb = "DRACO\x02\x02\x01\x01\x00\x00"s + "\x00"s + varint(40000) +
+                     varint(400000000) + "\x00"s + varint(400000000) + varint(0);
+  bomb += std::string(8, '\0');
+  write_bytes(dir.file("bomb.drc"), bomb);
+  const auto start = std::chrono::steady_clock::now();
+  auto mesh = read_mesh(dir.file("bomb.drc"));
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_EQ(mesh.status().code(), ErrorCode::bad_input);
+  EXPECT_NE(mesh.status().message().find("declares 400000000 faces"), std::string::npos) << mesh.status().message();
+  EXPECT_LT(seconds, 1.0);
+
+  // Sequential encoding: one face but 2^31 points, whose positions would be allocated.
+  std::string points = "DRACO\x02\x02\x01\x00\x00\x00"s + varint(1) + varint(1u << 31) +
+                       "\x01"s + std::string(3, '\0');
+  write_bytes(dir.file("points.drc"), points);
+  auto many = read_mesh(dir.file("points.drc"));
+  ASSERT_FALSE(many.ok());
+  EXPECT_NE(many.status().message().find("more than its size allows"), std::string::npos) << many.status().message();
+}
+
+void draco_grid(int n, draco::Mesh& dm) {  // n x n quads on a plane, 2 triangles each
+  const int side = n + 1;
+  dm.set_num_points(static_cast<uint32_t>(side * side));
+  draco::GeometryAttribute attribute;
+  attribute.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false, sizeof(float) * 3, 0);
+  const int id = dm.AddAttribute(attribute, true, static_cast<uint32_t>(side * side));
+  for (int i = 0; i < side * side; ++i) {
+    const float xyz[3] = {static_cast<float>(i % side), static_cast<float>(i / side), 0.0f};
+    dm.attribute(id)->SetAttributeValue(draco::AttributeValueIndex(static_cast<uint32_t>(i)), xyz);
+  }
+  for (int y = 0; y < n; ++y)
+    for (int x = 0; x < n; ++x) {
+      const uint32_t a = static_cast<uint32_t>(y * side + x), b = a + 1, c = a + static_cast<uint32_t>(side), d = c + 1;
+      dm.AddFace({draco::PointIndex(a), draco::PointIndex(b), draco::PointIndex(d)});
+      dm.AddFace({draco::PointIndex(a), draco::PointIndex(d), draco::PointIndex(c)});
+    }
+}
+
+// The budget leaves room for real files: a regular grid at Draco's strongest compression.
+TEST(MeshIoFuzzFindings, DracoBudgetAcceptsHighlyCompressedMeshes) {
+  TempDir dir;
+  draco::Mesh dm;
+  draco_grid(200, dm);
+  draco::Encoder encoder;
+  encoder.SetEncodingMethod(draco::MESH_EDGEBREAKER_ENCODING);
+  encoder.SetSpeedOptions(0, 0);
+  encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, 8);
+  draco::EncoderBuffer buffer;
+  ASSERT_TRUE(encoder.EncodeMeshToBuffer(dm, &buffer).ok());
+  write_bytes(dir.file("grid.drc"), std::string(buffer.data(), buffer.size()));
+  auto mesh = read_mesh(dir.file("grid.drc"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_EQ(mesh->n_faces(), 80000u);
+  // Within the declared-bytes budget with a wide margin (faces per byte of file).
+  EXPECT_LT(80000.0 / static_cast<double>(buffer.size()), kDracoDecodedBytesPerFileByte / 12.0 / 4);
+}
+
+// Finding 4: a position attribute stored as bool reached Draco's value conversion.
+TEST(MeshIoFuzzFindings, DracoNonNumericPositionsAreRefused) {
+  TempDir dir;
+  ASSERT_TRUE(write_mesh(dir.file("t.drc"), testing_util::tetrahedron()).ok());
+  std::string bytes = testing_util::read_bytes(dir.file("t.drc"));
+  // The position descriptor: type POSITION (0), DT_FLOAT32 (9), 3 components, not normalised.
+  const size_t at = bytes.find("\x00\x09\x03\x00"s);
+  ASSERT_NE(at, std::string::npos);
+  std::string as_bool = bytes;
+  as_bool[at + 1] = '\x0b';  // DT_BOOL
+  write_bytes(dir.file("b.drc"), as_bool);
+  auto mesh = read_mesh(dir.file("b.drc"));
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_EQ(mesh.status().code(), ErrorCode::bad_input);
+  EXPECT_NE(mesh.status().message().find("position attribute is not numeric"), std::string::npos)
+      << mesh.status().message();
+  std::string invalid = bytes;
+  invalid[at + 1] = '\x00';  // DT_INVALID: Draco refuses the descriptor itself
+  write_bytes(dir.file("i.drc"), invalid);
+  auto refused = read_mesh(dir.file("i.drc"));
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), ErrorCode::bad_input);
+}
+
+// Finding 5: bytes from the file were quoted raw: an ESC drove the terminal, a NUL cut the line.
+TEST(MeshIoFuzzFindings, QuotedFileBytesAreEscaped) {
+  TempDir dir;
+  const std::pair<const char*, std::string> cases[] = {
+      {"e.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 \x1b[2J\x00x\n"s},
+      {"e.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 \x1b[2J\x00x\n"s},
+      {"e.ply", "ply\nformat \x1b[2J\x00x 1.0\nend_header\n"s},
+      {"h.ply", "ply\nformat ascii 1.0\n\x1b[2J\x00x\nend_header\n"s},
+      {"v.obj", "v 0 \x1b[2J\x00x 0\n"s},
+  };
+  for (const auto& [file, bytes] : cases) {
+    write_bytes(dir.file(file), bytes);
+    auto mesh = read_mesh(dir.file(file));
+    ASSERT_FALSE(mesh.ok()) << file;
+    const std::string& message = mesh.status().message();
+    EXPECT_NE(message.find("\\x1b[2J\\x00x"), std::string::npos) << file << ": " << message;
+    for (const char c : message) EXPECT_GE(static_cast<unsigned char>(c), 0x20) << file << ": " << message;
+  }
+}
+
+TEST(MeshIoFuzzFindings, ReadMeshDataReadsBuffersLikeFiles) {
+  auto mesh = read_mesh_data("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", MeshFormat::obj, "buffer");
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_EQ(mesh->n_faces(), 1u);
+  auto empty = read_mesh_data("", MeshFormat::stl, "buffer");
+  ASSERT_FALSE(empty.ok());
+  EXPECT_EQ(empty.status().message(), "buffer: empty file");
 }
 
 TEST(MeshIoWrite, OutputInMissingDirectoryIsAnErrorAndNothingIsWritten) {

@@ -4,7 +4,9 @@
 // and rename it, so a failed write leaves no partial output.
 #pragma once
 
+#include <cstdint>
 #include <string>
+#include <string_view>
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/mesh/mesh.h"
@@ -23,10 +25,25 @@ struct ReadOptions {
   uint64_t max_elements = 1ull << 31;
 };
 
+// Memory budget for untrusted input (docs/fuzzing.md). Every count a file declares is checked
+// against the file's size before anything is allocated or looped over from it, so that reading
+// n bytes allocates at most kReadBudgetPerByte * n + kReadBudgetSlack bytes at any time (Draco:
+// kDracoReadBudgetPerByte). The fuzz targets (tests/fuzz) check these bounds on every input.
+inline constexpr uint64_t kReadBudgetPerByte = 64;
+inline constexpr uint64_t kDracoReadBudgetPerByte = 16384;
+inline constexpr uint64_t kReadBudgetSlack = 64ull << 20;
+// What a Draco file may declare: decoded faces (12 bytes each) and attribute values, in bytes per
+// byte of file plus a constant. Entropy coding makes real files hold a few faces per byte at most.
+inline constexpr uint64_t kDracoDecodedBytesPerFileByte = 1024;
+inline constexpr uint64_t kDracoDecodedBytesSlack = 1ull << 20;
+
 // Errors (ErrorCode::bad_input, message "<path>: <problem>"): missing or unreadable file,
 // unknown extension, empty or truncated file, malformed content, NaN/infinite coordinates,
 // face indices out of range, no faces.
 Result<Mesh> read_mesh(const std::string& path, const ReadOptions& options = {});
+// The same on bytes already in memory; `name` stands for the path in messages.
+Result<Mesh> read_mesh_data(std::string_view data, MeshFormat format, const std::string& name,
+                            const ReadOptions& options = {});
 
 struct WriteOptions {
   bool binary = true;         // PLY and STL: binary (default) or ascii
