@@ -4,11 +4,16 @@
 
 // GCC 12's AVX-512 headers trip -Wmaybe-uninitialized on their own "undefined" vectors
 // (GCC bug 105593); the warnings point into the header, so silence them for the header only.
+// (clang has neither the bug nor the warning group.)
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #include <immintrin.h>
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
+#endif
 
 #include <cstddef>
 #include <cstdint>

@@ -2,7 +2,9 @@
 
 // OpenMesh's VectorT leaves its coordinates uninitialised by design, and its property vectors
 // copy such values when they grow; GCC 12 flags that (inside OpenMesh) in sanitizer builds.
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 #include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
 #include <OpenMesh/Core/System/omstream.hh>
