@@ -8,8 +8,10 @@ DEMO_OUT ?= out/spot.ply
 DEMO_MODEL ?=
 # Tests build with warnings as errors.
 TEST_PRESET := ci
+# Seconds each fuzz target runs in `make test` (docs/fuzzing.md).
+FUZZ_SECONDS ?= 20
 
-.PHONY: deps build demo test test-asan clean
+.PHONY: deps build demo test test-sanitize test-asan fuzz clean
 
 deps:
 	bash cmake/install-deps.sh
@@ -26,8 +28,24 @@ test: deps
 	cmake --preset $(TEST_PRESET)
 	cmake --build --preset $(TEST_PRESET) -j $(JOBS)
 	ctest --preset $(TEST_PRESET) -j $(JOBS)
-	$(MAKE) test-asan
+	$(MAKE) test-sanitize
 
+# One clang build with ASan + UBSan serves both the unit tests under the sanitizers and the fuzz
+# targets, each run for FUZZ_SECONDS (a crash, leak, timeout or memory excess fails it).
+test-sanitize: deps
+	cmake --preset fuzz -DMESHMOSAIC_FUZZ_SECONDS=$(FUZZ_SECONDS)
+	cmake --build --preset fuzz -j $(JOBS)
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 UBSAN_OPTIONS=print_stacktrace=1 \
+	  ctest --preset fuzz -j $(JOBS)
+
+# A longer campaign on one target, e.g. `make fuzz FUZZ_TARGET=ply FUZZ_SECONDS=3600` (docs/fuzzing.md).
+FUZZ_TARGET ?= ply
+fuzz: deps
+	cmake --preset fuzz
+	cmake --build --preset fuzz -j $(JOBS) --target fuzz_$(FUZZ_TARGET)
+	OMP_NUM_THREADS=1 bash tests/fuzz/run.sh build/fuzz/tests/fuzz_$(FUZZ_TARGET) $(FUZZ_TARGET) $(FUZZ_SECONDS) build/fuzz/fuzz
+
+# The same unit tests under g++'s sanitizers (not part of `make test`).
 test-asan: deps
 	cmake --preset asan
 	cmake --build --preset asan -j $(JOBS)

@@ -6,6 +6,8 @@ packages=(
   build-essential cmake make pkg-config
   libopenmesh-dev libeigen3-dev nlohmann-json3-dev libcli11-dev libdraco-dev libnanoflann-dev
   libgtest-dev libgmock-dev
+  # Sanitizer and fuzz build (fuzz preset): clang, its libFuzzer/sanitizer runtimes, its OpenMP.
+  clang-14 libclang-rt-14-dev libomp-14-dev
   # Python side: checkpoint converter and the PyTorch reference used by the parity tests.
   python3 python3-numpy python3-torch libopenblas0-openmp
 )

@@ -34,6 +34,26 @@ foreach(test_dir ${MM_TEST_DIRS})
   endif()
 endforeach()
 
+# Fuzz targets (fuzz preset, docs/fuzzing.md): tests/fuzz/<name>_fuzz.cpp -> fuzz_<name>. ctest runs
+# each for MESHMOSAIC_FUZZ_SECONDS from its seeds (tests/fuzz/<name>/) and dictionary
+# (tests/fuzz/<name>.dict), label "fuzz"; any crash, leak, timeout or memory excess fails it.
+if(MESHMOSAIC_FUZZ)
+  file(GLOB MM_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/*_fuzz.cpp)
+  foreach(fuzz_source ${MM_FUZZ_SOURCES})
+    get_filename_component(fuzz_name ${fuzz_source} NAME_WE)
+    string(REGEX REPLACE "_fuzz$" "" fuzz_name ${fuzz_name})
+    add_executable(fuzz_${fuzz_name} ${fuzz_source})
+    target_link_libraries(fuzz_${fuzz_name} PRIVATE meshmosaic_core)
+    mm_target_options(fuzz_${fuzz_name})
+    target_link_options(fuzz_${fuzz_name} PRIVATE -fsanitize=fuzzer)
+    add_test(NAME fuzz_${fuzz_name}
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run.sh $<TARGET_FILE:fuzz_${fuzz_name}> ${fuzz_name}
+                     ${MESHMOSAIC_FUZZ_SECONDS} ${CMAKE_BINARY_DIR}/fuzz)
+    set_tests_properties(fuzz_${fuzz_name} PROPERTIES LABELS "fuzz;${fuzz_name}"
+      TIMEOUT 600 ENVIRONMENT "OMP_NUM_THREADS=1;OMP_WAIT_POLICY=passive")
+  endforeach()
+endif()
+
 # Benchmarks: tests/bench/<name>[_bench].cpp -> bench_<name>, built but never run by ctest
 # (and not at all in sanitizer builds).
 set(MM_BENCHES "")

@@ -1,0 +1,3 @@
+#include "mesh_reader_fuzz.h"
+
+MM_MESH_FUZZ_TARGET(mm::MeshFormat::off, mm::kReadBudgetPerByte)
