@@ -6,6 +6,7 @@
 // Shared by the config translation units only.
 #pragma once
 
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <initializer_list>
@@ -81,6 +82,14 @@ void visit_fields(Level& lv, Visit& visit) {
   visit(IntKey{"shorten", required}, lv.shorten);
 }
 
+// encoder.input_features as the fields imply it. Every visitor sees it, the reader too, before any
+// range is checked: computed in 64 bits, so that wild values read from a file cannot overflow
+// (-1, never valid, when it does not fit; the range checks then refuse the field itself).
+inline int implied_input_features(const EncoderConfig& e) {
+  const int64_t v = 3 + 6 * static_cast<int64_t>(e.n_freqs) + e.point_feats;
+  return v >= 0 && v <= INT32_MAX ? static_cast<int>(v) : -1;
+}
+
 // Every key of the "config" object, in the order a reader checks them (the first error wins).
 template <class Config, class Visit>
   requires std::is_same_v<std::remove_const_t<Config>, ModelConfig>
@@ -108,7 +117,7 @@ void visit_fields(Config& c, Visit& visit) {
   visit(IntKey{"encoder.n_freqs", required, 0, kMaxFreqs}, e.n_freqs);
   visit(BoolKey{"encoder.include_pi", required}, e.include_pi);
   visit(IntKey{"encoder.point_feats", required, 0, kMaxPointFeats}, e.point_feats);
-  visit(DerivedKey{"encoder.input_features", "3 + 6*n_freqs + point_feats"}, e.input_features());
+  visit(DerivedKey{"encoder.input_features", "3 + 6*n_freqs + point_feats"}, implied_input_features(e));
   visit(IntKey{"encoder.mlp_ratio", required, 1, kMaxMlpRatio}, e.mlp_ratio);
   visit(FloatKey{"encoder.norm_eps", required, 1.0f}, e.norm_eps);
   visit(IntKey{"encoder.cond_dim", required, 1, kMaxWidth}, e.cond_dim);
