@@ -172,7 +172,9 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
   for (const PlyElement& element : elements) {
     const bool is_vertex = element.name == "vertex";
     const bool is_face = element.name == "face";
-    const std::string shown = "'" + printable(element.name) + "'";
+    std::string shown = "'";  // built in steps: "'" + std::string&& trips GCC 12's -Wrestrict
+    shown += printable(element.name);
+    shown += "'";
     // An element without properties has nothing to read, whatever its count: skip it without a
     // loop (a count of 2^31 would otherwise spin for seconds per header line).
     if (element.properties.empty() && !is_vertex && !is_face) continue;
