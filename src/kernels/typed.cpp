@@ -47,7 +47,7 @@ MM_TARGET_AVX2 float dot_q8_avx2(const BlockQ8_0* w, const Q8Activation& x) {
   const __m256i ones = _mm256_set1_epi16(1);
   __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
   int b = 0;
-  auto block = [&](int i) {
+  auto block = [&](int i, __m256 acc) {
     // The hardware prefetchers alone leave a q8_0 row (1.06 bytes a value) latency-bound: measured
     // on one Zen 2 core, 8-10 GB/s without, 14-15 GB/s with (bench_kernels).
     _mm_prefetch(reinterpret_cast<const char*>(w + i + kQ8PrefetchBlocks), _MM_HINT_T0);
@@ -55,13 +55,15 @@ MM_TARGET_AVX2 float dot_q8_avx2(const BlockQ8_0* w, const Q8Activation& x) {
     const __m256i xq = _mm256_load_si256(reinterpret_cast<const __m256i*>(x.qs + 32 * i));
     const __m256i prod = _mm256_maddubs_epi16(_mm256_sign_epi8(wq, wq), _mm256_sign_epi8(xq, wq));
     const __m256 sum = _mm256_cvtepi32_ps(_mm256_madd_epi16(prod, ones));
-    return _mm256_mul_ps(_mm256_set1_ps(_cvtsh_ss(w[i].d) * x.d[i]), sum);
+    // An explicit FMA: left to the compiler, the scaling and the sum are fused in one build and
+    // not in another, and the batched tile must match this bit for bit.
+    return _mm256_fmadd_ps(_mm256_set1_ps(_cvtsh_ss(w[i].d) * x.d[i]), sum, acc);
   };
   for (; b + 2 <= x.n_blocks; b += 2) {
-    acc0 = _mm256_add_ps(acc0, block(b));
-    acc1 = _mm256_add_ps(acc1, block(b + 1));
+    acc0 = block(b, acc0);
+    acc1 = block(b + 1, acc1);
   }
-  if (b < x.n_blocks) acc0 = _mm256_add_ps(acc0, block(b));
+  if (b < x.n_blocks) acc0 = block(b, acc0);
   return hsum256(_mm256_add_ps(acc0, acc1));
 }
 
@@ -85,7 +87,7 @@ MM_TARGET_AVX2 void dot_q8_vectors_avx2(const BlockQ8_0* w, const Q8Activation* 
       const __m256i xq = _mm256_load_si256(reinterpret_cast<const __m256i*>(x[s].qs + 32 * i));
       const __m256i prod = _mm256_maddubs_epi16(w_abs, _mm256_sign_epi8(xq, wq));
       const __m256 sum = _mm256_cvtepi32_ps(_mm256_madd_epi16(prod, ones));
-      acc[s] = _mm256_add_ps(acc[s], _mm256_mul_ps(_mm256_set1_ps(dw * x[s].d[i]), sum));
+      acc[s] = _mm256_fmadd_ps(_mm256_set1_ps(dw * x[s].d[i]), sum, acc[s]);
     }
   };
   int b = 0;
@@ -102,7 +104,7 @@ float dot_q8_portable(const BlockQ8_0* w, const Q8Activation& x) {
   for (int b = 0; b < x.n_blocks; ++b) {
     int32_t s = 0;
     for (int i = 0; i < kQ8Block; ++i) s += int32_t(w[b].qs[i]) * int32_t(x.qs[32 * b + i]);
-    acc += f16_to_f32(w[b].d) * x.d[b] * float(s);
+    acc = std::fma(f16_to_f32(w[b].d) * x.d[b], float(s), acc);
   }
   return acc;
 }
