@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <vector>
+#include <array>
 
 #include "internal.h"
 
@@ -340,12 +340,15 @@ namespace {
 // Vectors one pass over the weight serves; a larger batch takes several passes.
 constexpr int kMaxPassVectors = 16;
 
-// x[0 … n) quantized for q8_0 products into the calling thread's scratch, else empty.
-std::vector<detail::Q8Activation> activations_for(const Matrix& w, int n, const float* const* x) {
-  if (w.dtype != DType::q8_0) return {};
+using PassActivations = std::array<detail::Q8Activation, kMaxPassVectors>;
+
+// x[0 … n ≤ kMaxPassVectors) quantized for q8_0 products into the calling thread's scratch, else
+// left empty.
+PassActivations activations_for(const Matrix& w, int n, const float* const* x) {
+  PassActivations xq{};
+  if (w.dtype != DType::q8_0) return xq;
   const size_t floats = detail::q8_activation_floats(int(w.cols));
   float* buf = thread_scratch(kSlotActivation, floats * size_t(n));
-  std::vector<detail::Q8Activation> xq(static_cast<size_t>(n));
   for (int s = 0; s < n; ++s) xq[s] = detail::quantize_q8_activation_into(x[s], int(w.cols), buf + floats * s);
   return xq;
 }
@@ -360,7 +363,7 @@ void matvec_batch(const Matrix& w, int n_vectors, const float* const* x, const f
   if (n * w.cols < kMinParallelMatvec) n_threads = 1;
   for (int v0 = 0; v0 < n_vectors; v0 += kMaxPassVectors) {
     const int nv = std::min(kMaxPassVectors, n_vectors - v0);
-    const std::vector<detail::Q8Activation> xq = activations_for(w, nv, x + v0);
+    const PassActivations xq = activations_for(w, nv, x + v0);
     const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
     const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
 #pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
@@ -386,7 +389,7 @@ void matvec_swiglu_batch(const Matrix& w1, const Matrix& w2, int n_vectors, cons
   if (2 * n * w1.cols < kMinParallelMatvec) n_threads = 1;
   for (int v0 = 0; v0 < n_vectors; v0 += kMaxPassVectors) {
     const int nv = std::min(kMaxPassVectors, n_vectors - v0);
-    const std::vector<detail::Q8Activation> xq = activations_for(w1, nv, x + v0);  // w1 and w2 share the dtype
+    const PassActivations xq = activations_for(w1, nv, x + v0);  // w1 and w2 share the dtype
     const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
     const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
 #pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)

@@ -143,26 +143,28 @@ Result<std::vector<Generation>> generate_batch(std::span<Session* const> session
     return internal_error("generate_batch: one sampler, prompt and options per session");
   std::vector<SamplingLoop> loops;
   loops.reserve(n);
-  std::vector<Session*> live;
-  std::vector<int32_t> tokens;
+  std::vector<size_t> live;  // indices of the sequences still generating
+  std::vector<int32_t> tokens;  // their next tokens
   for (size_t i = 0; i < n; ++i) {
     loops.emplace_back(sessions[i]->model().config(), *samplers[i], options[i]);
     if (options[i].max_new_tokens <= 0) continue;
     MM_ASSIGN_OR_RETURN(std::span<const float> logits, sessions[i]->begin(prompts[i]));
     const int32_t token = loops[i].next(*sessions[i], logits);
     if (token < 0) continue;
-    live.push_back(sessions[i]);
+    live.push_back(i);
     tokens.push_back(token);
   }
   // Every live sequence takes its token in one batched step; the finished ones leave.
+  std::vector<Session*> batch;
   while (!live.empty()) {
-    MM_RETURN_IF_ERROR(Session::step_batch(live, tokens));
+    batch.clear();
+    for (size_t i : live) batch.push_back(sessions[i]);
+    MM_RETURN_IF_ERROR(Session::step_batch(batch, tokens));
     size_t kept = 0;
-    for (size_t j = 0; j < live.size(); ++j) {
-      const size_t i = size_t(std::find(sessions.begin(), sessions.end(), live[j]) - sessions.begin());
-      const int32_t token = loops[i].next(*live[j], live[j]->logits());
+    for (size_t i : live) {
+      const int32_t token = loops[i].next(*sessions[i], sessions[i]->logits());
       if (token < 0) continue;
-      live[kept] = live[j];
+      live[kept] = i;
       tokens[kept++] = token;
     }
     live.resize(kept);
