@@ -33,6 +33,27 @@ inline Mesh subdivide(const Mesh& in) {
   return out;
 }
 
+// The faces of an nu x nv torus grid whose vertex (i, j) is i·nv + j: each quad split along a
+// random diagonal, consistently wound, then shuffled.
+inline std::vector<Face> torus_grid_faces(int nu, int nv, Rng& rng) {
+  std::vector<Face> faces;
+  auto id = [&](int i, int j) { return static_cast<int32_t>((i % nu) * nv + (j % nv)); };
+  for (int i = 0; i < nu; ++i) {
+    for (int j = 0; j < nv; ++j) {
+      const int32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
+      if (rng.below(2)) {
+        faces.push_back({a, b, c});
+        faces.push_back({a, c, d});
+      } else {
+        faces.push_back({a, b, d});
+        faces.push_back({b, c, d});
+      }
+    }
+  }
+  for (size_t i = faces.size(); i > 1; --i) std::swap(faces[i - 1], faces[rng.below(i)]);
+  return faces;
+}
+
 // A jittered torus, nu x nv quads split along random diagonals, faces shuffled.
 inline Mesh torus(int nu, int nv, uint64_t seed) {
   Rng rng(seed);
@@ -46,20 +67,7 @@ inline Mesh torus(int nu, int nv, uint64_t seed) {
                               r * std::sin(b));
     }
   }
-  auto id = [&](int i, int j) { return static_cast<int32_t>((i % nu) * nv + (j % nv)); };
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const int32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
-      if (rng.below(2)) {
-        m.faces.push_back({a, b, c});
-        m.faces.push_back({a, c, d});
-      } else {
-        m.faces.push_back({a, b, d});
-        m.faces.push_back({b, c, d});
-      }
-    }
-  }
-  for (size_t i = m.faces.size(); i > 1; --i) std::swap(m.faces[i - 1], m.faces[rng.below(i)]);
+  m.faces = torus_grid_faces(nu, nv, rng);
   return m;
 }
 

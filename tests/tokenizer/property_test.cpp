@@ -14,6 +14,7 @@
 
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/tokenizer/tokenizer.h"
+#include "../mesh/shapes.h"
 #include "reference_impl.h"
 
 namespace mm {
@@ -68,20 +69,7 @@ GridMesh random_torus(Rng& rng, bool flips, bool holes) {
       m.vertices.push_back(k);
     }
   }
-  auto id = [&](int i, int j) { return ((i % nu) * nv) + (j % nv); };
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const int32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
-      if (rng.below(2)) {
-        m.faces.push_back({a, b, c});
-        m.faces.push_back({a, c, d});
-      } else {
-        m.faces.push_back({a, b, d});
-        m.faces.push_back({b, c, d});
-      }
-    }
-  }
-  for (size_t i = m.faces.size(); i > 1; --i) std::swap(m.faces[i - 1], m.faces[rng.below(i)]);
+  m.faces = test_shapes::torus_grid_faces(nu, nv, rng);
   for (Face& f : m.faces) {
     const int r = static_cast<int>(rng.below(3));
     std::rotate(f.begin(), f.begin() + r, f.end());
