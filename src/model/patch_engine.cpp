@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <deque>
+#include <memory>
 #include <string>
 
 #include "meshmosaic/model/encoder.h"
@@ -120,52 +122,148 @@ Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs
 Result<std::vector<PatchOutput>> generate_patch_candidates(const Model& model, const PatchInputs& inputs,
                                                            std::span<const PatchSampling> samplings, int n_threads,
                                                            DType kv_dtype) {
+  if (samplings.empty()) return internal_error("generate_patch_candidates: no candidate");
+  PatchJob job;
+  job.inputs = inputs;
+  job.candidates = static_cast<int>(samplings.size());
+  job.sampling = [samplings](int candidate, int) { return samplings[size_t(candidate)]; };
+  MM_ASSIGN_OR_RETURN(std::vector<std::vector<PatchOutput>> out,
+                      generate_patches(model, std::span<const PatchJob>(&job, 1), job.candidates, n_threads, kv_dtype));
+  return std::move(out[0]);
+}
+
+namespace {
+
+// One running sequence: a candidate's attempt.
+struct Sequence {
+  size_t job = 0;
+  int candidate = 0, attempt = 0;
+  PatchSampling sampling;
+  GenerateOptions options;
+  std::unique_ptr<Sampler> sampler;
+  std::unique_ptr<SamplingLoop> loop;
+  std::unique_ptr<Session> session;
+  int32_t token = -1;  // the next one to step
+};
+
+struct Pending {
+  size_t job = 0;
+  int candidate = 0, attempt = 0;
+};
+
+}  // namespace
+
+Result<std::vector<std::vector<PatchOutput>>> generate_patches(const Model& model, std::span<const PatchJob> jobs,
+                                                               int max_sequences, int n_threads, DType kv_dtype) {
   const ModelConfig& config = model.config();
-  const size_t n = samplings.size();
-  if (n == 0) return internal_error("generate_patch_candidates: no candidate");
-  // Fail on a bad boundary before any encoder work.
-  MM_RETURN_IF_ERROR(check_boundary_tokens(config, inputs.boundary_tokens));
-  auto start = std::chrono::steady_clock::now();
-  MM_ASSIGN_OR_RETURN(const Condition condition, build_patch_condition(model, inputs, n_threads));
-  MM_ASSIGN_OR_RETURN(std::shared_ptr<const ConditionKV> condition_kv, encode_condition_kv(model, condition, n_threads));
-  std::vector<Session> sessions;
-  for (size_t i = 0; i < n; ++i) {
-    MM_ASSIGN_OR_RETURN(Session session, Session::create(model, condition_kv, n_threads, kv_dtype));
-    sessions.push_back(std::move(session));
+  if (max_sequences < 1 || max_sequences > kMaxBatchSequences)
+    return internal_error("generate_patches: max_sequences must be in [1, " + std::to_string(kMaxBatchSequences) + "]");
+  std::vector<std::vector<PatchOutput>> out(jobs.size());
+  std::deque<Pending> pending;
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    const PatchJob& job = jobs[j];
+    if (job.candidates < 1 || job.max_attempts < 1 || !job.sampling)
+      return internal_error("generate_patches: a job needs candidates, attempts and a sampling");
+    // A bad boundary fails before any encoder work.
+    MM_RETURN_IF_ERROR(check_boundary_tokens(config, job.inputs.boundary_tokens));
+    out[j].resize(size_t(job.candidates));
+    for (int c = 0; c < job.candidates; ++c) pending.push_back({j, c, 0});
   }
-  const double encode_seconds = seconds_since(start);
+  std::vector<std::shared_ptr<const ConditionKV>> conditions(jobs.size());  // while the job has sequences
+  std::vector<int> unfinished(jobs.size());
+  std::vector<std::vector<int32_t>> prompts(jobs.size());
+  for (size_t j = 0; j < jobs.size(); ++j) unfinished[j] = jobs[j].candidates;
 
-  start = std::chrono::steady_clock::now();
-  const std::vector<int32_t> prompt = build_patch_prompt(config, inputs.boundary_tokens);
-  std::vector<Sampler> samplers;
-  std::vector<GenerateOptions> options(n);
-  std::vector<Session*> session_ptrs;
-  std::vector<Sampler*> sampler_ptrs;
-  const std::vector<std::span<const int32_t>> prompts(n, prompt);
-  samplers.reserve(n);
-  for (size_t i = 0; i < n; ++i) {
-    samplers.emplace_back(samplings[i].sampler);
-    options[i].max_new_tokens = samplings[i].max_new_tokens;
-    options[i].on_token = samplings[i].on_token;
-    if (samplings[i].grammar) options[i].filter = make_grammar_filter(static_cast<int64_t>(prompt.size()));
-    session_ptrs.push_back(&sessions[i]);
-    sampler_ptrs.push_back(&samplers[i]);
-  }
-  MM_ASSIGN_OR_RETURN(std::vector<Generation> generations, generate_batch(session_ptrs, sampler_ptrs, prompts, options));
-  const double decode_seconds = seconds_since(start);
-
-  std::vector<PatchOutput> out(n);
-  for (size_t i = 0; i < n; ++i) {
-    PatchOutput& o = out[i];
-    o.prompt_tokens = static_cast<int64_t>(prompt.size());
-    if (config.extensions.boundary_prefix) {
-      o.boundary_tokens_cut = static_cast<int64_t>(inputs.boundary_tokens.size()) - (o.prompt_tokens - 1);
+  std::vector<std::unique_ptr<Sequence>> live;
+  // Starts pending sequences while there is room; the job's condition is encoded on its first.
+  const auto fill = [&]() -> Status {
+    while (static_cast<int>(live.size()) < max_sequences && !pending.empty()) {
+      const Pending next = pending.front();
+      pending.pop_front();
+      const PatchJob& job = jobs[next.job];
+      PatchOutput& o = out[next.job][size_t(next.candidate)];
+      if (!conditions[next.job]) {
+        const auto start = std::chrono::steady_clock::now();
+        MM_ASSIGN_OR_RETURN(const Condition condition, build_patch_condition(model, job.inputs, n_threads));
+        MM_ASSIGN_OR_RETURN(conditions[next.job], encode_condition_kv(model, condition, n_threads));
+        prompts[next.job] = build_patch_prompt(config, job.inputs.boundary_tokens);
+        const double seconds = seconds_since(start);
+        for (PatchOutput& candidate : out[next.job]) candidate.encode_seconds = seconds;
+      }
+      const auto start = std::chrono::steady_clock::now();
+      auto s = std::make_unique<Sequence>();
+      s->job = next.job;
+      s->candidate = next.candidate;
+      s->attempt = next.attempt;
+      s->sampling = job.sampling(next.candidate, next.attempt);
+      s->options.max_new_tokens = s->sampling.max_new_tokens;
+      s->options.on_token = s->sampling.on_token;
+      s->options.forced = s->sampling.forced;
+      const std::vector<int32_t>& prompt = prompts[next.job];
+      if (s->sampling.grammar) s->options.filter = make_grammar_filter(static_cast<int64_t>(prompt.size()));
+      s->sampler = std::make_unique<Sampler>(s->sampling.sampler);
+      s->loop = std::make_unique<SamplingLoop>(config, *s->sampler, s->options);
+      MM_ASSIGN_OR_RETURN(Session session, Session::create(model, conditions[next.job], n_threads, kv_dtype));
+      s->session = std::make_unique<Session>(std::move(session));
+      MM_ASSIGN_OR_RETURN(s->token, s->loop->start(*s->session, prompt));
+      const double seconds = seconds_since(start);
+      o.prefill_seconds += seconds;
+      o.decode_seconds += seconds;
+      live.push_back(std::move(s));
     }
-    o.encode_seconds = encode_seconds;
-    o.decode_seconds = decode_seconds;
-    o.stop = generations[i].stop;
-    o.tokens = std::move(generations[i].tokens);
+    return {};
+  };
+  // A sequence that has ended: its output, then a retry or the end of the candidate.
+  const auto finish = [&](Sequence& s) {
+    const PatchJob& job = jobs[s.job];
+    PatchOutput& o = out[s.job][size_t(s.candidate)];
+    const std::vector<int32_t>& prompt = prompts[s.job];
+    o.prompt_tokens = static_cast<int64_t>(prompt.size());
+    o.boundary_tokens_cut =
+        config.extensions.boundary_prefix ? static_cast<int64_t>(job.inputs.boundary_tokens.size()) - (o.prompt_tokens - 1) : 0;
+    o.attempts = s.attempt + 1;
+    o.stop = s.loop->generation.stop;
+    o.tokens = std::move(s.loop->generation.tokens);
     if (o.stop == StopReason::eos) o.tokens.pop_back();
+    if (o.stop != StopReason::interrupted && s.attempt + 1 < job.max_attempts && job.accept &&
+        !job.accept(s.candidate, o)) {
+      pending.push_front({s.job, s.candidate, s.attempt + 1});
+      return;
+    }
+    if (--unfinished[s.job] == 0) conditions[s.job].reset();
+  };
+
+  std::vector<Session*> batch;
+  std::vector<int32_t> tokens;
+  for (;;) {
+    MM_RETURN_IF_ERROR(fill());
+    // Sequences that ended at their first draw leave before any step.
+    size_t kept = 0;
+    for (auto& s : live) {
+      if (s->token < 0) {
+        finish(*s);
+      } else {
+        live[kept++] = std::move(s);
+      }
+    }
+    live.resize(kept);
+    if (live.empty()) {
+      if (pending.empty()) break;
+      continue;
+    }
+    if (static_cast<int>(live.size()) < max_sequences && !pending.empty()) continue;  // a retry joins first
+
+    const auto start = std::chrono::steady_clock::now();
+    batch.clear();
+    tokens.clear();
+    for (auto& s : live) {
+      batch.push_back(s->session.get());
+      tokens.push_back(s->token);
+    }
+    MM_RETURN_IF_ERROR(Session::step_batch(batch, tokens));
+    for (auto& s : live) s->token = s->loop->next(*s->session, s->session->logits());
+    const double share = seconds_since(start) / static_cast<double>(live.size());
+    for (auto& s : live) out[s->job][size_t(s->candidate)].decode_seconds += share;
   }
   return out;
 }

@@ -84,45 +84,40 @@ const char* stop_reason_name(StopReason reason) {
   return "unknown";
 }
 
-namespace {
+SamplingLoop::SamplingLoop(const ModelConfig& config, Sampler& sampler, const GenerateOptions& options)
+    : eos_(config.vocab.eos), sampler_(&sampler), options_(&options) {}
 
-// One sequence's sampling loop, a token at a time: generate and generate_batch share it.
-class SamplingLoop {
- public:
-  SamplingLoop(const ModelConfig& config, Sampler& sampler, const GenerateOptions& options)
-      : eos_(config.vocab.eos), sampler_(sampler), options_(options) {}
+Result<int32_t> SamplingLoop::start(Session& session, std::span<const int32_t> prompt) {
+  if (options_->max_new_tokens <= 0) return -1;
+  MM_ASSIGN_OR_RETURN(std::span<const float> logits, session.begin(prompt));
+  return next(session, logits);
+}
 
-  // The token to feed after `logits`, or -1 when the generation has ended (stop says why).
-  int32_t next(const Session& session, std::span<const float> logits) {
-    if (options_.filter) {
-      allowed_.assign(logits.size(), 1);
-      options_.filter(session.tokens(), allowed_);
-    }
-    const int32_t token = sampler_.sample(logits, allowed_);
-    if (token < 0) return end(StopReason::no_token);
-    generation.tokens.push_back(token);
-    const int64_t n = static_cast<int64_t>(generation.tokens.size());
-    if (options_.on_token && !options_.on_token(token, n)) return end(StopReason::interrupted);
-    if (token == eos_) return end(StopReason::eos);
-    if (n >= options_.max_new_tokens) return end(StopReason::budget);
-    return token;
+int32_t SamplingLoop::next(const Session& session, std::span<const float> logits) {
+  const GenerateOptions& o = *options_;
+  if (o.filter) {
+    allowed_.assign(logits.size(), 1);
+    o.filter(session.tokens(), allowed_);
   }
-
-  Generation generation;
-
- private:
-  int32_t end(StopReason reason) {
-    generation.stop = reason;
-    return -1;
+  int32_t token = sampler_->sample(logits, allowed_);
+  const size_t n_before = generation.tokens.size();
+  if (!o.forced.empty()) {
+    if (n_before >= o.forced.size()) return end(StopReason::budget);
+    token = o.forced[n_before];
   }
+  if (token < 0) return end(StopReason::no_token);
+  generation.tokens.push_back(token);
+  const int64_t n = static_cast<int64_t>(n_before + 1);
+  if (o.on_token && !o.on_token(token, n)) return end(StopReason::interrupted);
+  if (token == eos_) return end(StopReason::eos);
+  if (n >= o.max_new_tokens) return end(StopReason::budget);
+  return token;
+}
 
-  int32_t eos_;
-  Sampler& sampler_;
-  const GenerateOptions& options_;
-  std::vector<uint8_t> allowed_;
-};
-
-}  // namespace
+int32_t SamplingLoop::end(StopReason reason) {
+  generation.stop = reason;
+  return -1;
+}
 
 Result<Generation> generate(Session& session, Sampler& sampler, std::span<const int32_t> prompt,
                             const GenerateOptions& options) {
@@ -147,9 +142,7 @@ Result<std::vector<Generation>> generate_batch(std::span<Session* const> session
   std::vector<int32_t> tokens;  // their next tokens
   for (size_t i = 0; i < n; ++i) {
     loops.emplace_back(sessions[i]->model().config(), *samplers[i], options[i]);
-    if (options[i].max_new_tokens <= 0) continue;
-    MM_ASSIGN_OR_RETURN(std::span<const float> logits, sessions[i]->begin(prompts[i]));
-    const int32_t token = loops[i].next(*sessions[i], logits);
+    MM_ASSIGN_OR_RETURN(const int32_t token, loops[i].start(*sessions[i], prompts[i]));
     if (token < 0) continue;
     live.push_back(i);
     tokens.push_back(token);

@@ -89,6 +89,38 @@ struct LevelState {
   Buffer up;                   // (inner_rows_max, K·C) up-sampler output
 };
 
+// Floats of each chunk buffer for `rows` level-0 rows (Session::Impl::ensure_rows), written once
+// for the session and for session_bytes.
+struct RowBufferSizes {
+  struct Level {
+    size_t x = 0, rope = 0, group = 0;  // x; rope_cos and rope_sin each; group and up each
+  };
+  std::vector<Level> levels;
+  size_t a = 0, qkv = 0, mlp = 0;  // a and att each; qkv; g and u each
+};
+
+RowBufferSizes row_buffer_sizes(const Model& model, int64_t rows) {
+  const DecoderConfig& d = model.config().decoder;
+  const int64_t C = d.n_embd, half = d.head_size / 2;
+  RowBufferSizes sizes;
+  sizes.levels.resize(d.levels.size());
+  for (size_t l = 0; l < d.levels.size(); ++l) {
+    const int64_t stride = model.level_stride(int(l));
+    const int64_t r = (rows + stride - 1) / stride + 1;
+    RowBufferSizes::Level& n = sizes.levels[l];
+    n.x = size_t(r * C);
+    n.rope = size_t(r * half);
+    if (const int64_t shorten = d.levels[l].shorten; shorten > 0) {
+      const int64_t ri = (r + shorten - 1) / shorten + 1;
+      n.group = size_t(ri * shorten * C);
+    }
+  }
+  sizes.a = size_t(rows * C);
+  sizes.qkv = size_t(rows * 3 * C);
+  sizes.mlp = size_t(rows * d.intermediate_size);
+  return sizes;
+}
+
 }  // namespace
 
 struct ConditionKV {
@@ -122,27 +154,36 @@ struct Session::Impl {
 
   void ensure_rows(int64_t rows) {
     if (rows <= rows_max) return;
-    const DecoderConfig& d = dc();
-    const int64_t C = d.n_embd, half = d.head_size / 2;
+    const RowBufferSizes sizes = row_buffer_sizes(*model, rows);
     for (size_t l = 0; l < levels.size(); ++l) {
       LevelState& st = levels[l];
-      const int64_t stride = model->level_stride(int(l));
-      const int64_t r = (rows + stride - 1) / stride + 1;
-      st.x.ensure(size_t(r * C));
-      st.rope_cos.ensure(size_t(r * half));
-      st.rope_sin.ensure(size_t(r * half));
+      const RowBufferSizes::Level& n = sizes.levels[l];
+      st.x.ensure(n.x);
+      st.rope_cos.ensure(n.rope);
+      st.rope_sin.ensure(n.rope);
       if (st.shorten > 0) {
-        const int64_t ri = (r + st.shorten - 1) / st.shorten + 1;
-        st.group.ensure(size_t(ri * st.shorten * C));
-        st.up.ensure(size_t(ri * st.shorten * C));
+        st.group.ensure(n.group);
+        st.up.ensure(n.group);
       }
     }
-    a.ensure(size_t(rows * C));
-    qkv.ensure(size_t(rows * 3 * C));
-    att.ensure(size_t(rows * C));
-    g.ensure(size_t(rows * d.intermediate_size));
-    u.ensure(size_t(rows * d.intermediate_size));
+    a.ensure(sizes.a);
+    qkv.ensure(sizes.qkv);
+    att.ensure(sizes.a);
+    g.ensure(sizes.mlp);
+    u.ensure(sizes.mlp);
     rows_max = rows;
+  }
+
+  size_t allocated_bytes() const {
+    size_t floats = a.size + qkv.size + att.size + g.size + u.size + zeros.size() + carry_tmp.size() + logits.size();
+    size_t bytes = tokens.capacity() * sizeof(int32_t);
+    for (const LevelState& st : levels) {
+      floats += st.carry.size() + st.last_up.size() + st.x.size + st.rope_cos.size + st.rope_sin.size + st.group.size +
+                st.up.size;
+      for (const auto* caches : {&st.pre, &st.post})
+        for (const LayerCache& c : *caches) bytes += c.k.size + c.v.size;
+    }
+    return bytes + floats * sizeof(float);
   }
 
   void reset_window(int64_t start) {
@@ -619,6 +660,37 @@ Status Session::step_batch(std::span<Session* const> sessions, std::span<const i
     if (!seqs[i]->push_token(tokens[i])) plain.push_back(seqs[i]);
   if (!plain.empty()) Impl::forward_last(plain);
   return {};
+}
+
+size_t Session::allocated_bytes() const { return impl_->allocated_bytes(); }
+
+uint64_t session_bytes(const Model& model, DType kv_dtype, int64_t max_tokens) {
+  const ModelConfig& config = model.config();
+  const DecoderConfig& d = config.decoder;
+  const uint64_t C = uint64_t(d.n_embd);
+  const RowBufferSizes sizes = row_buffer_sizes(model, std::min<int64_t>(kChunkRows, d.window));  // the longest pass
+  uint64_t floats = 2 * sizes.a + sizes.qkv + 2 * sizes.mlp + C /* zeros */ + uint64_t(d.vocab_size);
+  uint64_t bytes = uint64_t(std::max<int64_t>(max_tokens, 0)) * 2 * sizeof(int32_t);  // tokens, as a vector grows
+  int max_shorten = 1;
+  for (int l = 0; l < config.n_levels(); ++l) {
+    const RowBufferSizes::Level& n = sizes.levels[size_t(l)];
+    const int shorten = d.levels[size_t(l)].shorten;
+    max_shorten = std::max(max_shorten, shorten);
+    floats += n.x + 2 * n.rope + 2 * n.group;
+    if (shorten > 0) floats += uint64_t(2 * shorten - 1) * C;  // carry, last_up
+    const uint64_t cache = uint64_t(dtype_row_bytes(kv_dtype, int64_t(d.n_head) * model.level_capacity(l) * d.head_size));
+    const size_t blocks = model.weights().decoder.levels[size_t(l)].pre.size() + model.weights().decoder.levels[size_t(l)].post.size();
+    bytes += blocks * 2 * cache;
+  }
+  floats += uint64_t(max_shorten) * C;  // carry_tmp
+  return bytes + floats * sizeof(float);
+}
+
+uint64_t condition_kv_bytes(const Model& model, int64_t n_ctx) {
+  const DecoderConfig& d = model.config().decoder;
+  uint64_t blocks = 0;
+  for (const LevelWeights& lw : model.weights().decoder.levels) blocks += lw.pre.size() + lw.post.size();
+  return blocks * 2 * uint64_t(std::max<int64_t>(n_ctx, 0)) * uint64_t(d.n_embd) * sizeof(float);
 }
 
 std::span<const int32_t> Session::tokens() const { return impl_->tokens; }

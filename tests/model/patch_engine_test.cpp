@@ -362,6 +362,116 @@ TEST(PatchEngine, CandidatesAreEachTheSingleGeneration) {
   }
 }
 
+// Several patches with their candidates, at most max_sequences stepping together: sequences
+// join as others end (continuous batching), a rejected attempt is retried on the same condition,
+// and every output is exactly the patch generated alone with the sampling of its last attempt.
+TEST(PatchEngine, ManyJobsAreEachTheSingleGeneration) {
+  const auto t = make_model(tiny("gru,prefix"), 30);
+  struct JobData {
+    std::vector<float> local;
+    std::vector<int32_t> boundary;
+  };
+  std::vector<JobData> data;
+  for (int j = 0; j < 3; ++j) data.push_back({random_points(60 + 5 * j, 31 + j), mesh_tokens(t->config, 20 + 10 * j, 40 + j, 6)});
+  const auto sampling = [](size_t job, int candidate, int attempt) {
+    PatchSampling s;
+    s.sampler.seed = 1000 * job + 10 * candidate + attempt;
+    s.sampler.temperature = 0.9f;
+    s.max_new_tokens = 25 + 40 * int64_t((job + candidate + attempt) % 3);
+    s.grammar = candidate == 1;
+    return s;
+  };
+  std::vector<PatchJob> jobs(3);
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    jobs[j].inputs = PatchInputs{data[j].local.data(), int64_t(data[j].local.size() / 6), nullptr, 0, data[j].boundary};
+    jobs[j].candidates = j == 1 ? 1 : 2;
+    jobs[j].max_attempts = 3;
+    jobs[j].sampling = [&sampling, j](int c, int a) { return sampling(j, c, a); };
+  }
+  // Job 0's candidate 1 is rejected twice (its third attempt is kept: no attempts are left), job
+  // 2's candidate 0 once.
+  jobs[0].accept = [](int c, const PatchOutput&) { return c != 1; };
+  int rejected = 0;
+  jobs[2].accept = [&rejected](int c, const PatchOutput&) { return c != 0 || rejected++ > 0; };
+  const int expected_attempts[3][2] = {{1, 3}, {1, 0}, {2, 1}};
+  for (int max_sequences : {1, 2, 3, 5}) {
+    for (int threads : {1, 2}) {
+      rejected = 0;
+      auto out = generate_patches(t->model, jobs, max_sequences, threads);
+      ASSERT_TRUE(out.ok()) << out.status().message();
+      ASSERT_EQ(out->size(), jobs.size());
+      for (size_t j = 0; j < jobs.size(); ++j) {
+        ASSERT_EQ((*out)[j].size(), size_t(jobs[j].candidates));
+        for (int c = 0; c < jobs[j].candidates; ++c) {
+          const PatchOutput& o = (*out)[j][size_t(c)];
+          EXPECT_EQ(o.attempts, expected_attempts[j][c]) << "job " << j << " candidate " << c;
+          auto alone = generate_patch(t->model, jobs[j].inputs, sampling(j, c, o.attempts - 1), 1);
+          ASSERT_TRUE(alone.ok());
+          EXPECT_EQ(o.tokens, alone->tokens) << "job " << j << " candidate " << c << ", batch " << max_sequences
+                                             << ", " << threads << " threads";
+          EXPECT_EQ(o.stop, alone->stop);
+          EXPECT_EQ(o.prompt_tokens, alone->prompt_tokens);
+          EXPECT_GT(o.encode_seconds, 0.0);
+        }
+      }
+    }
+  }
+}
+
+// Teacher forcing: the forced tokens are taken in place of the draws, up to a forced EOS, the
+// budget, or their end; the sampler still draws (the replay benchmark's work per token).
+TEST(PatchEngine, ForcedTokensReplaceTheDraws) {
+  const auto t = make_model(tiny(), 33);
+  const std::vector<float> local = random_points(50, 34);
+  const PatchInputs in{local.data(), 50, nullptr, 0, {}};
+  std::vector<int32_t> forced = random_tokens(t->config, 30, 35);
+  for (int32_t& id : forced) id = id % t->config.vocab.bos;  // mesh tokens only: no early EOS
+  PatchSampling sampling;
+  sampling.sampler.seed = 3;
+  sampling.max_new_tokens = 100;
+  sampling.forced = forced;
+  auto ran_out = generate_patch(t->model, in, sampling, 1);
+  ASSERT_TRUE(ran_out.ok());
+  EXPECT_EQ(ran_out->tokens, forced);
+  EXPECT_EQ(ran_out->stop, StopReason::budget);
+
+  std::vector<int32_t> with_eos = forced;
+  with_eos.push_back(t->config.vocab.eos);
+  sampling.forced = with_eos;
+  auto eos = generate_patch(t->model, in, sampling, 1);
+  ASSERT_TRUE(eos.ok());
+  EXPECT_EQ(eos->tokens, forced);
+  EXPECT_EQ(eos->stop, StopReason::eos);
+
+  sampling.max_new_tokens = 12;
+  auto cut = generate_patch(t->model, in, sampling, 1);
+  ASSERT_TRUE(cut.ok());
+  EXPECT_EQ(cut->tokens, std::vector<int32_t>(forced.begin(), forced.begin() + 12));
+  EXPECT_EQ(cut->stop, StopReason::budget);
+}
+
+// session_bytes bounds what a session holds, and is what it holds after a pass over a whole window.
+TEST(PatchEngine, SessionBytesBoundTheSession) {
+  const auto t = make_model(tiny(), 36);
+  const std::vector<float> local = random_points(50, 37);
+  auto condition = build_patch_condition(t->model, PatchInputs{local.data(), 50, nullptr, 0, {}}, 1);
+  ASSERT_TRUE(condition.ok());
+  const int64_t window = t->config.decoder.window;
+  for (DType kv : {DType::f32, DType::f16}) {
+    auto session = Session::create(t->model, *condition, 1, kv);
+    ASSERT_TRUE(session.ok());
+    const uint64_t bound = session_bytes(t->model, kv, window);
+    EXPECT_LE(session->allocated_bytes(), bound);
+    std::vector<int32_t> prompt = random_tokens(t->config, int(window), 38);
+    for (int32_t& id : prompt) id = id % t->config.vocab.bos;
+    ASSERT_TRUE(session->begin(prompt).ok());
+    EXPECT_LE(session->allocated_bytes(), bound);
+    EXPECT_GE(session->allocated_bytes() + uint64_t(window) * 2 * sizeof(int32_t), bound) << dtype_name(kv);
+  }
+  EXPECT_LT(session_bytes(t->model, DType::f16, window), session_bytes(t->model, DType::f32, window));
+  EXPECT_GT(condition_kv_bytes(t->model, t->config.context_tokens()), 0u);
+}
+
 TEST(PatchEngine, SameResultForAnyThreadCount) {
   const auto t = make_model(tiny("gru,global,prefix"), 16);
   const std::vector<float> local = random_points(64, 17), global = random_points(64, 18);

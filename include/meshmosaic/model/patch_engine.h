@@ -34,6 +34,8 @@ struct PatchSampling {
   int64_t max_new_tokens = 90000; // EOS not counted
   // Called after every drawn token; return false to stop (interrupts). Optional.
   std::function<bool(int32_t token, int64_t n_generated)> on_token;
+  // Teacher forcing (the replay benchmark): tokens fed in place of the draws, GenerateOptions::forced.
+  std::span<const int32_t> forced;
 };
 
 struct PatchOutput {
@@ -41,8 +43,12 @@ struct PatchOutput {
   StopReason stop = StopReason::budget;
   int64_t prompt_tokens = 0;       // boundary prefix (if on) + BOS
   int64_t boundary_tokens_cut = 0; // boundary tokens left out of the prefix to fit the window
-  double encode_seconds = 0.0;  // condition: encoder(s), projections, GRU
-  double decode_seconds = 0.0;  // prefill + sampling loop
+  int attempts = 1;                // sequences run for this output (retries included)
+  double encode_seconds = 0.0;  // condition: encoder(s), projections, GRU (once per patch)
+  double prefill_seconds = 0.0; // the prompt(s)
+  // Prefill + sampling loop. In a batch, each step's wall time is shared out evenly among the
+  // sequences it advanced, so the outputs' times add up to the batch's.
+  double decode_seconds = 0.0;
   double seconds() const { return encode_seconds + decode_seconds; }
 };
 
@@ -74,10 +80,34 @@ Result<PatchOutput> generate_patch(const Model& model, const PatchInputs& inputs
 
 // Several candidates of one patch (best of N): the condition and its K/V encoded once, one
 // sequence per sampling (a seed each) decoded together, a weight read per step for all.
-// Candidate i is exactly what generate_patch gives for samplings[i] alone; encode_seconds and
-// decode_seconds are those of the whole batch.
+// Candidate i is exactly what generate_patch gives for samplings[i] alone.
 Result<std::vector<PatchOutput>> generate_patch_candidates(const Model& model, const PatchInputs& inputs,
                                                            std::span<const PatchSampling> samplings, int n_threads,
                                                            DType kv_dtype = DType::f32);
+
+// One patch of a batched run: its condition's inputs and how each candidate is sampled.
+struct PatchJob {
+  PatchInputs inputs;
+  int candidates = 1;
+  int max_attempts = 1;  // per candidate: 1 + retries
+  // The sampling of a candidate's attempt (its seed, above all).
+  std::function<PatchSampling(int candidate, int attempt)> sampling;
+  // Whether an attempt's output is kept; false: the candidate is tried again, on the same
+  // condition, while attempts remain (an empty decode). Optional: every output is kept.
+  std::function<bool(int candidate, const PatchOutput& output)> accept;
+};
+
+// Most sequences generate_patches steps together.
+inline constexpr int kMaxBatchSequences = 64;
+
+// Every candidate of every job, with at most `max_sequences` sequences stepping together
+// (continuous batching): sequences start in job then candidate order as others end, a retry
+// right after its failed attempt. A job's condition (encoder, its K/V) is encoded when its first
+// sequence starts and freed after its last ends, so at most about max_sequences conditions are
+// held. result[j][c] is exactly generate_patch(jobs[j].inputs, sampling(c, a)) for the last
+// attempt a that ran, at any max_sequences and thread count. Stops at the first error.
+Result<std::vector<std::vector<PatchOutput>>> generate_patches(const Model& model, std::span<const PatchJob> jobs,
+                                                               int max_sequences, int n_threads,
+                                                               DType kv_dtype = DType::f32);
 
 }  // namespace mm

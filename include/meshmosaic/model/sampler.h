@@ -61,11 +61,38 @@ struct GenerateOptions {
   TokenFilter filter;              // optional
   // Called after every drawn token with the count so far; return false to stop. Optional.
   std::function<bool(int32_t token, int64_t n_generated)> on_token;
+  // Teacher forcing (benchmarks): the i-th token taken is forced[i] in place of the draw, which is
+  // still made (and the filter still run) as in a real generation. The generation ends at a forced
+  // EOS, at the budget, or with stop `budget` when the forced tokens run out. Empty: off.
+  std::span<const int32_t> forced;
 };
 
 struct Generation {
   std::vector<int32_t> tokens;  // generated tokens (EOS included when drawn), prompt excluded
   StopReason stop = StopReason::budget;
+};
+
+// One sequence's sampling loop, a token at a time: generate, generate_batch and the patch
+// engine's scheduler drive it. `sampler` and `options` must outlive it.
+class SamplingLoop {
+ public:
+  SamplingLoop(const ModelConfig& config, Sampler& sampler, const GenerateOptions& options);
+
+  // session.begin(prompt) and the first draw: the first token to step, or -1 when the generation
+  // has already ended (a budget of 0 ends it before the prompt is run).
+  Result<int32_t> start(Session& session, std::span<const int32_t> prompt);
+  // The token to step after `logits`, or -1 when the generation has ended (generation.stop says why).
+  int32_t next(const Session& session, std::span<const float> logits);
+
+  Generation generation;
+
+ private:
+  int32_t end(StopReason reason);
+
+  int32_t eos_;
+  Sampler* sampler_;
+  const GenerateOptions* options_;
+  std::vector<uint8_t> allowed_;
 };
 
 // begin(prompt), then sample / step until EOS, the budget, no allowed token or cancellation.

@@ -39,6 +39,12 @@ struct ConditionKV;
 Result<std::shared_ptr<const ConditionKV>> encode_condition_kv(const Model& model, const Condition& condition,
                                                                 int n_threads);
 
+// Most bytes a session over `model` can hold (Session::allocated_bytes), for a sequence of at
+// most max_tokens tokens: the up-front memory check of a batch. Its condition K/V is apart:
+// condition_kv_bytes, for a condition of n_ctx tokens.
+uint64_t session_bytes(const Model& model, DType kv_dtype, int64_t max_tokens);
+uint64_t condition_kv_bytes(const Model& model, int64_t n_ctx);
+
 class Session {
  public:
   // Allocates the caches (they are filled lazily) over the condition K/V of `model` (shared: the
@@ -82,6 +88,8 @@ class Session {
   DType kv_dtype() const;
   // Bytes of the KV cache slots read by the last single-token step (for the roofline).
   double last_step_kv_bytes() const;
+  // Bytes the session's buffers hold now (caches, carries, scratch; not the shared condition K/V).
+  size_t allocated_bytes() const;
 
  private:
   struct Impl;
