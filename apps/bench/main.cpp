@@ -65,6 +65,11 @@ int main(int argc, char** argv) {
   app.add_flag("--json", json, "print one JSON object instead of the table");
   app.add_option("--json-out", replay.json_path, "with --replay: also write the JSON object to this file")
       ->needs(replay_option);
+  app.add_option("--candidates", replay.candidates, "with --replay: candidates per patch, each replaying the tokens")
+      ->needs(replay_option);
+  app.add_option("--parallel-patches", replay.parallel_patches,
+                 "with --replay: patches generated together (default " + std::to_string(mm::kDefaultParallelPatches) + ")")
+      ->needs(replay_option);
   for (CLI::Option* engine_only : {steps, prefill, points, full, quality, batch}) replay_option->excludes(engine_only);
   for (CLI::Option* timing_only : {prefill, full, batch}) quality->excludes(timing_only);
   (void)mesh;

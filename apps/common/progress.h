@@ -9,6 +9,21 @@
 
 namespace mm {
 
+// ", candidates (score, tokens, stop): 0.0123 812 eos, [0.0101 790 eos], ..." with the kept one
+// in brackets; empty for a patch of one candidate.
+inline std::string candidate_scores(const PatchReport& patch) {
+  if (patch.candidates.size() < 2) return {};
+  std::string text = ", candidates (score, tokens, stop):";
+  for (size_t c = 0; c < patch.candidates.size(); ++c) {
+    const CandidateReport& k = patch.candidates[c];
+    char item[96];
+    std::snprintf(item, sizeof(item), "%s %s%.4g %zu %s%s", c ? "," : "", c == patch.chosen ? "[" : "", k.fit.score,
+                  k.generated_tokens, k.stop_reason.c_str(), c == patch.chosen ? "]" : "");
+    text += item;
+  }
+  return text;
+}
+
 inline ProgressCallback stderr_progress(std::string tool, bool terminal) {
   return [tool = std::move(tool), terminal](const RunProgress& p) {
     if (p.patch == nullptr) return;
@@ -22,9 +37,9 @@ inline ProgressCallback stderr_progress(std::string tool, bool terminal) {
                    total, patch.output_faces, rate, p.elapsed_seconds, left);
       if (done == total) std::fprintf(stderr, "\n");
     } else {
-      std::fprintf(stderr, "%s: patch %zu/%zu (id %d): %zu input faces, %zu boundary faces, %zu tokens, %zu faces, %s, %.2fs\n",
+      std::fprintf(stderr, "%s: patch %zu/%zu (id %d): %zu input faces, %zu boundary faces, %zu tokens, %zu faces, %s, %.2fs%s\n",
                    tool.c_str(), done, total, patch.id, patch.input_faces, patch.boundary_faces, patch.generated_tokens,
-                   patch.output_faces, patch.stop_reason.c_str(), patch.seconds);
+                   patch.output_faces, patch.stop_reason.c_str(), patch.seconds, candidate_scores(patch).c_str());
     }
   };
 }

@@ -50,6 +50,16 @@ int main(int argc, char** argv) {
   app.add_flag("--grammar", o.grammar, "mask tokens the detokenizer cannot use (off = DeepMesh's sampling)");
   app.add_option("--retries", o.retries, "resample a patch that decodes to no face this many times")
       ->capture_default_str();
+  app.add_option("--candidates", o.candidates,
+                 "sample this many candidates per patch together and keep the best fit (1-" +
+                     std::to_string(mm::kMaxCandidates) + ")")
+      ->capture_default_str();
+  app.add_option("--candidate-temperature", o.candidate_temperature,
+                 "sampling temperature of the candidates after the first (default: --temperature, or 0.5 when that is 0)");
+  app.add_option("--parallel-patches", o.parallel_patches,
+                 "generate up to this many independent patches together (1-" + std::to_string(mm::kMaxParallelPatches) +
+                     "; the output does not depend on it)")
+      ->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0 = all cores)")->capture_default_str();
   std::string kv_type = "f32";
   app.add_option("--kv-type", kv_type, "KV cache dtype: f32 | f16 (half the cache bytes read per token)")->capture_default_str();

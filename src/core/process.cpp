@@ -2,6 +2,7 @@
 
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <fstream>
 #include <string>
@@ -29,6 +30,45 @@ int64_t peak_rss_bytes() {
   struct rusage ru {};
   getrusage(RUSAGE_SELF, &ru);
   return int64_t(ru.ru_maxrss) * 1024;
+}
+
+namespace {
+
+// The first number of a one-line file ("max" and unreadable files give -1).
+int64_t read_number(const std::string& path) {
+  std::ifstream in(path);
+  std::string text;
+  if (!(in >> text) || text.empty() || text[0] < '0' || text[0] > '9') return -1;
+  return std::atoll(text.c_str());
+}
+
+// The cgroup v2 directory of this process ("0::/path" in /proc/self/cgroup), or empty.
+std::string cgroup_directory() {
+  std::ifstream in("/proc/self/cgroup");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("0::", 0) == 0) return "/sys/fs/cgroup" + line.substr(3);
+  return {};
+}
+
+}  // namespace
+
+int64_t available_memory_bytes() {
+  int64_t available = -1;
+  {
+    std::ifstream in("/proc/meminfo");
+    std::string line;
+    while (std::getline(in, line))
+      if (line.rfind("MemAvailable:", 0) == 0) available = std::atoll(line.c_str() + 13) * 1024;
+  }
+  if (const std::string dir = cgroup_directory(); !dir.empty()) {
+    const int64_t limit = read_number(dir + "/memory.max"), used = read_number(dir + "/memory.current");
+    if (limit >= 0 && used >= 0) {
+      const int64_t room = limit > used ? limit - used : 0;
+      available = available < 0 ? room : std::min(available, room);
+    }
+  }
+  return available;
 }
 
 double load_average() {

@@ -225,8 +225,9 @@ Result<std::vector<std::vector<PatchOutput>>> generate_patches(const Model& mode
     o.stop = s.loop->generation.stop;
     o.tokens = std::move(s.loop->generation.tokens);
     if (o.stop == StopReason::eos) o.tokens.pop_back();
-    if (o.stop != StopReason::interrupted && s.attempt + 1 < job.max_attempts && job.accept &&
-        !job.accept(s.candidate, o)) {
+    // Every kept output passed accept (its caller may keep what it computed there).
+    if (o.stop != StopReason::interrupted && job.accept && !job.accept(s.candidate, o) &&
+        s.attempt + 1 < job.max_attempts) {
       pending.push_front({s.job, s.candidate, s.attempt + 1});
       return;
     }

@@ -243,4 +243,39 @@ BoundarySelection select_boundary_faces(const std::function<NearbyFaces(const Bo
   }
 }
 
+std::vector<size_t> groups_within_margin(const Mesh& input, const std::vector<int32_t>& patch_faces,
+                                         const std::vector<const std::vector<int32_t>*>& groups, double margin) {
+  std::vector<size_t> near;
+  if (patch_faces.empty()) return near;
+  BoundarySelector selector(input, patch_faces, BoundaryOptions{1, margin});
+  const BoundingBox box = selector.search_box();
+  const auto inside = [&box](const Vec3& c) { return (c - box.min).minCoeff() >= 0 && (box.max - c).minCoeff() >= 0; };
+  Mesh part;
+  std::vector<int32_t> ids, remap(input.vertices.size(), -1);
+  for (size_t g = 0; g < groups.size(); ++g) {
+    part.vertices.clear();
+    part.faces.clear();
+    ids.clear();
+    for (int32_t f : *groups[g]) {
+      const Face& t = input.faces[f];
+      if (!inside((input.vertices[t[0]] + input.vertices[t[1]] + input.vertices[t[2]]) / 3.0)) continue;
+      Face local;
+      for (int c = 0; c < 3; ++c) {
+        int32_t& r = remap[t[c]];
+        if (r < 0) {
+          r = static_cast<int32_t>(part.vertices.size());
+          part.vertices.push_back(input.vertices[t[c]]);
+        }
+        local[c] = r;
+      }
+      part.faces.push_back(local);
+      ids.push_back(f);
+    }
+    for (int32_t f : ids)
+      for (int32_t v : input.faces[f]) remap[v] = -1;
+    if (!part.faces.empty() && !selector.select(part, &ids, nullptr).empty()) near.push_back(g);
+  }
+  return near;
+}
+
 }  // namespace mm

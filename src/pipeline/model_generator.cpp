@@ -4,6 +4,7 @@
 
 #include "meshmosaic/model/loader.h"
 #include "meshmosaic/model/patch_engine.h"
+#include "meshmosaic/model/session.h"
 #include "meshmosaic/pipeline/segment.h"
 
 namespace mm {
@@ -16,8 +17,12 @@ class ModelGenerator final : public PatchGenerator {
   ModelGenerator(std::string path, LoadedModel loaded, int threads, DType kv_dtype)
       : path_(std::move(path)), loaded_(std::move(loaded)), threads_(threads), kv_dtype_(kv_dtype) {}
 
-  Result<PatchResult> generate(const PatchRequest& request) override {
-    auto output = generate_patch(loaded_.model, request.inputs(), request.sampling, threads_, kv_dtype_);
+  Result<std::vector<std::vector<PatchResult>>> generate(std::span<const PatchRequest> requests,
+                                                         int max_sequences) override {
+    std::vector<PatchJob> jobs;
+    jobs.reserve(requests.size());
+    for (const PatchRequest& request : requests) jobs.push_back(request.job());
+    auto output = generate_patches(loaded_.model, jobs, max_sequences, threads_, kv_dtype_);
     if (!output.ok()) return Status(output.status().code(), path_ + ": " + output.status().message());
     return output;
   }
@@ -29,6 +34,12 @@ class ModelGenerator final : public PatchGenerator {
   int max_boundary_faces() const override { return model_config().extensions.max_boundary_faces; }
   int patch_faces() const override { return patch_faces_for_window(model_config().decoder.window); }
 
+  uint64_t sequence_bytes(int64_t max_tokens) const override {
+    return mm::session_bytes(loaded_.model, kv_dtype_, max_tokens);
+  }
+  uint64_t condition_bytes() const override {
+    return condition_kv_bytes(loaded_.model, model_config().context_tokens());
+  }
   std::string description() const override { return model_description(path_, model_config()); }
 
  private:

@@ -25,7 +25,13 @@
 namespace mm::patch_frame {
 
 // Independent seed streams per purpose and patch.
-enum SeedStream : uint64_t { seed_global_points = 1, seed_local_points = 2, seed_sampling = 3 };
+enum SeedStream : uint64_t {
+  seed_global_points = 1,
+  seed_local_points = 2,
+  seed_sampling = 3,
+  seed_candidates = 4,  // candidates after the first
+  seed_fit = 5,         // a candidate's fit samples
+};
 inline uint64_t derive_seed(uint64_t seed, uint64_t stream, uint64_t patch, uint64_t attempt = 0) {
   return mix64(mix64(mix64(seed ^ (stream << 56)) ^ patch) ^ (attempt * 0x9e3779b97f4a7c15ULL));
 }
@@ -113,13 +119,16 @@ inline PatchFrame prepare_patch_frame(const std::function<NearbyFaces(const Boun
   return pf;
 }
 
-// The same for a patch of an assembly in progress: only the assembled faces near the patch are
+// The same for a patch of an assembly in progress, its boundary taken from the assembled faces
+// of its parents (`parents`: patch ids, ascending; schedule.h): only those near the patch are
 // looked at.
 inline PatchFrame prepare_patch_frame(const Assembler& assembler, const Mesh& input,
-                                      const std::vector<int32_t>& patch_faces, const BoundaryOptions& options) {
-  const auto nearby = [&assembler](const BoundingBox& box) {
+                                      const std::vector<int32_t>& patch_faces, const BoundaryOptions& options,
+                                      const std::vector<int32_t>& parents) {
+  const auto nearby = [&assembler, &parents](const BoundingBox& box) {
     NearbyFaces n;
-    n.ids = assembler.faces_with_centroid_in(box);
+    for (int32_t f : assembler.faces_with_centroid_in(box))
+      if (std::binary_search(parents.begin(), parents.end(), assembler.face_patch()[f])) n.ids.push_back(f);
     n.mesh = assembler.extract_faces(n.ids);
     return n;
   };

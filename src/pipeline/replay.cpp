@@ -33,60 +33,55 @@ class ReplayGenerator final : public PatchGenerator {
       : path_(std::move(path)), loaded_(std::move(loaded)), threads_(threads), kv_dtype_(kv_dtype), log_(std::move(log)),
         oracle_(make_oracle_generator()) {}
 
-  Result<PatchResult> generate(const PatchRequest& request) override {
+  Result<std::vector<std::vector<PatchResult>>> generate(std::span<const PatchRequest> requests,
+                                                         int max_sequences) override {
     const Model& model = loaded_.model;
-    const ModelConfig& config = model.config();
-    ReplayPatch record;
-
-    // The tokens a perfect model would draw.
-    auto start = Clock::now();
-    MM_ASSIGN_OR_RETURN(PatchResult result, oracle_->generate(request));
-    record.oracle_seconds = seconds_since(start);
-    const std::vector<Token>& tokens = result.tokens;
-
-    // The model's work on them, as generate_patch and the engine's generation loop do it.
-    start = Clock::now();
-    const PatchInputs inputs = request.inputs();
-    MM_RETURN_IF_ERROR(with_path(check_boundary_tokens(config, inputs.boundary_tokens)));
-    auto condition = build_patch_condition(model, inputs, threads_);
-    MM_RETURN_IF_ERROR(with_path(condition.status()));
-    auto session = Session::create(model, *condition, threads_, kv_dtype_);
-    MM_RETURN_IF_ERROR(with_path(session.status()));
-    record.encoder_seconds = seconds_since(start);
-
-    start = Clock::now();
-    const std::vector<int32_t> prompt = build_patch_prompt(config, inputs.boundary_tokens);
-    auto begun = session->begin(prompt);
-    MM_RETURN_IF_ERROR(with_path(begun.status()));
-    std::span<const float> logits = *begun;
-    record.prefill_seconds = seconds_since(start);
-
-    start = Clock::now();
-    Sampler sampler(request.sampling.sampler);
-    const auto& on_token = request.sampling.on_token;
-    for (size_t i = 0; i < tokens.size(); ++i) {
-      static_cast<void>(sampler.sample(logits));  // drawn as in a real run; the oracle's token is fed
-      if (on_token && !on_token(tokens[i], static_cast<int64_t>(i + 1))) {
-        result.stop = StopReason::interrupted;
-        return result;
-      }
-      // The budget stop: the loop ends after the last draw, without stepping it.
-      if (i + 1 == tokens.size() && result.stop == StopReason::budget) break;
-      auto stepped = session->step(tokens[i]);
-      MM_RETURN_IF_ERROR(with_path(stepped.status()));
-      logits = *stepped;
+    const int32_t eos = model.config().vocab.eos;
+    std::vector<ReplayPatch> records(requests.size());
+    // The tokens a perfect model would draw, EOS included when it would draw it.
+    std::vector<std::vector<int32_t>> forced(requests.size());
+    for (size_t r = 0; r < requests.size(); ++r) {
+      const auto start = Clock::now();
+      PatchRequest alone;
+      alone.patch_local = requests[r].patch_local;
+      alone.boundary_tokens = requests[r].boundary_tokens;
+      alone.sampling.max_new_tokens = requests[r].sampling.max_new_tokens;
+      MM_ASSIGN_OR_RETURN(std::vector<std::vector<PatchResult>> oracle,
+                          oracle_->generate(std::span<const PatchRequest>(&alone, 1), 1));
+      forced[r] = std::move(oracle[0][0].tokens);
+      if (oracle[0][0].stop == StopReason::eos) forced[r].push_back(eos);
+      records[r].oracle_seconds = seconds_since(start);
     }
-    if (result.stop == StopReason::eos) static_cast<void>(sampler.sample(logits));  // the EOS draw
-    record.decode_seconds = seconds_since(start);
-
-    record.prompt_tokens = static_cast<int64_t>(prompt.size());
-    record.generated_tokens = static_cast<int64_t>(tokens.size());
-    record.decode_steps = session->n_tokens() - record.prompt_tokens;
-    log_->patches.push_back(record);
-    result.prompt_tokens = static_cast<int64_t>(prompt.size());
-    result.encode_seconds = record.encoder_seconds;
-    result.decode_seconds = record.prefill_seconds + record.decode_seconds;
-    return result;
+    // The model's work on them, as the engine's generation loop does it (a replay never retries).
+    std::vector<PatchJob> jobs;
+    for (size_t r = 0; r < requests.size(); ++r) {
+      PatchJob job = requests[r].job();
+      job.max_attempts = 1;  // accept still decodes each candidate, as the pipeline needs
+      job.sampling = [base = job.sampling, &tokens = forced[r]](int candidate, int attempt) {
+        PatchSampling s = base(candidate, attempt);
+        s.forced = tokens;
+        return s;
+      };
+      jobs.push_back(std::move(job));
+    }
+    auto out = generate_patches(model, jobs, max_sequences, threads_, kv_dtype_);
+    if (!out.ok()) return Status(out.status().code(), path_ + ": " + out.status().message());
+    for (size_t r = 0; r < requests.size(); ++r) {
+      ReplayPatch& record = records[r];
+      for (const PatchResult& candidate : (*out)[r]) {
+        record.encoder_seconds = candidate.encode_seconds;
+        record.prefill_seconds += candidate.prefill_seconds;
+        record.decode_seconds += candidate.decode_seconds - candidate.prefill_seconds;
+        record.prompt_tokens += candidate.prompt_tokens;
+        const int64_t n = static_cast<int64_t>(candidate.tokens.size());
+        record.generated_tokens += n;
+        // EOS: every token is stepped, then EOS drawn; the budget: the last token is not stepped.
+        record.decode_steps += candidate.stop == StopReason::eos ? n : std::max<int64_t>(n - 1, 0);
+        ++record.candidates;
+      }
+      log_->patches.push_back(record);
+    }
+    return out;
   }
 
   int points_per_cloud() const override { return config().encoder.n_points; }
@@ -95,6 +90,10 @@ class ReplayGenerator final : public PatchGenerator {
   bool decode_swaps_xz() const override { return false; }  // the oracle's tokens are the tokenizer's
   int max_boundary_faces() const override { return config().extensions.max_boundary_faces; }
   int patch_faces() const override { return patch_faces_for_window(config().decoder.window); }
+  uint64_t sequence_bytes(int64_t max_tokens) const override {
+    return session_bytes(loaded_.model, kv_dtype_, max_tokens);
+  }
+  uint64_t condition_bytes() const override { return condition_kv_bytes(loaded_.model, config().context_tokens()); }
   std::string description() const override {
     return "replay: " + model_description(path_, config()) + " on the oracle's tokens";
   }
@@ -170,6 +169,8 @@ Result<ReplayReport> run_replay(const ReplayOptions& o) {
   run.seed = o.seed;
   run.temperature = o.temperature;
   run.retries = 0;
+  run.candidates = o.candidates;
+  run.parallel_patches = o.parallel_patches;
   run.threads = o.threads;
   run.kv_dtype = o.kv_dtype;
   run.progress = o.progress;
@@ -288,6 +289,9 @@ std::string ReplayReport::to_json() const {
       {"boundary_edges", run.boundary_edges},
       {"patch_faces", patch_faces},
       {"patches", run.patches_total},
+      {"waves", run.waves},
+      {"candidates", run.candidates},
+      {"parallel_patches", run.parallel_patches},
       {"tokens", {{"prompt", prompt_tokens}, {"generated", generated_tokens}, {"decode_steps", decode_steps}}},
       {"model_load_seconds", model_load_seconds},
       {"seconds",
@@ -330,6 +334,8 @@ std::string ReplayReport::to_table() const {
        load_average_start, load_average_end, cpu_share);
   line("%zu input faces -> %zu patches (patch faces %d) -> %zu output faces, %zu vertices, %zu boundary edges\n",
        run.input_faces, run.patches_total, patch_faces, run.output_faces, run.output_vertices, run.boundary_edges);
+  line("%zu waves; %d candidates per patch, up to %d patches generated together\n", run.waves, run.candidates,
+       run.parallel_patches);
   line("tokens: prompt %lld (prefilled: boundary prefix if any + BOS), generated %lld, decoding steps %lld\n",
        static_cast<long long>(prompt_tokens), static_cast<long long>(generated_tokens),
        static_cast<long long>(decode_steps));

@@ -9,12 +9,14 @@
 #include <filesystem>
 
 #include "meshmosaic/core/atomic_file.h"
+#include "meshmosaic/core/process.h"
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/mesh/preprocess.h"
 #include "meshmosaic/pipeline/assemble.h"
 #include "meshmosaic/pipeline/boundary.h"
 #include "meshmosaic/pipeline/order.h"
+#include "meshmosaic/pipeline/schedule.h"
 #include "meshmosaic/tokenizer/detokenizer.h"
 #include "meshmosaic/tokenizer/quantize.h"
 #include "meshmosaic/tokenizer/serializer.h"
@@ -29,6 +31,8 @@ using patch_frame::extract_faces;
 using patch_frame::pack_points;
 using patch_frame::seed_global_points;
 using patch_frame::seed_local_points;
+using patch_frame::seed_candidates;
+using patch_frame::seed_fit;
 using patch_frame::seed_sampling;
 using Clock = std::chrono::steady_clock;
 
@@ -43,6 +47,16 @@ Status validate(const RunOptions& o) {
   if (o.max_faces < 0) return usage_error("--max-faces must be >= 0");
   if (!(o.temperature >= 0) || !std::isfinite(o.temperature)) return usage_error("--temperature must be >= 0");
   if (o.retries < 0) return usage_error("--retries must be >= 0");
+  if (o.candidates < 1 || o.candidates > kMaxCandidates)
+    return usage_error("--candidates must be in [1, " + std::to_string(kMaxCandidates) + "]");
+  if (o.parallel_patches < 1 || o.parallel_patches > kMaxParallelPatches)
+    return usage_error("--parallel-patches must be in [1, " + std::to_string(kMaxParallelPatches) + "]");
+  if (o.candidates * o.parallel_patches > kMaxBatchSequences)
+    return usage_error("--candidates × --parallel-patches is " + std::to_string(o.candidates * o.parallel_patches) +
+                       " sequences decoding together; at most " + std::to_string(kMaxBatchSequences));
+  if (o.candidate_temperature && !(*o.candidate_temperature >= 0 && std::isfinite(*o.candidate_temperature)))
+    return usage_error("--candidate-temperature must be >= 0");
+  if (o.memory_limit_bytes < 0) return usage_error("the memory limit must be >= 0");
   if (o.threads < 0) return usage_error("--threads must be >= 0");
   if (o.oracle && !o.model_path.empty()) return usage_error("--oracle and --model exclude each other");
   if (!o.oracle && o.model_path.empty()) {
@@ -127,13 +141,34 @@ Result<Segmentation> segment_shape(const RunOptions& o, const Shape& shape, cons
 struct Plan {
   std::vector<PatchInfo> patches;
   std::vector<int32_t> order;  // patch ids, BFS from the lowest
+  PatchSchedule schedule;      // parents and waves
 };
 
-Plan order_patches(const Mesh& mesh, const Segmentation& segmentation, int up_axis) {
+Plan order_patches(const Mesh& mesh, const Segmentation& segmentation, int up_axis, double margin) {
   Plan plan;
   plan.patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches);
   plan.order = bfs_patch_order(plan.patches, up_axis);
+  plan.schedule = schedule_patches(mesh, plan.patches, plan.order, margin);
   return plan;
+}
+
+// The batch the options ask for must fit in memory: checked before any work.
+Status check_batch_memory(const RunOptions& o, const PatchGenerator& generator) {
+  const uint64_t per_sequence = generator.sequence_bytes(int64_t(o.max_patch_tokens) + 1 + 9 * int64_t(generator.max_boundary_faces()));
+  if (per_sequence == 0) return {};
+  const int sequences = o.candidates * o.parallel_patches;
+  // A condition is held from a patch's first sequence to its last: at most one more than the
+  // patches decoding at once.
+  const uint64_t need = per_sequence * uint64_t(sequences) + generator.condition_bytes() * uint64_t(o.parallel_patches + 1);
+  const int64_t available = o.memory_limit_bytes > 0 ? o.memory_limit_bytes : available_memory_bytes();
+  if (available < 0 || need <= uint64_t(available)) return {};
+  char text[320];
+  std::snprintf(text, sizeof(text),
+                "--parallel-patches %d with --candidates %d needs %.2f GiB (%d decoding sequences of %.2f GiB each and "
+                "their conditions); %.2f GiB of memory is available: lower them, or use --kv-type f16",
+                o.parallel_patches, o.candidates, double(need) / 1073741824.0, sequences,
+                double(per_sequence) / 1073741824.0, double(available) / 1073741824.0);
+  return usage_error(text);
 }
 
 // What every patch's preparation reads; fixed once the patches are ordered.
@@ -162,11 +197,11 @@ struct PreparedPatch {
   PatchRequest request;              // everything but the seed and patch_local (set where p rests)
 };
 
-// Boundary from the assembled faces near the patch, local frame, point clouds.
+// Boundary from the assembled faces of the patch's parents, local frame, point clouds.
 Result<PreparedPatch> prepare_patch(const PatchContext& c, const Assembler& assembler, const PatchInfo& patch,
-                                    int32_t id) {
+                                    int32_t id, const std::vector<int32_t>& parents) {
   PreparedPatch p;
-  p.frame = patch_frame::prepare_patch_frame(assembler, c.shape.mesh, patch.faces, c.boundary);
+  p.frame = patch_frame::prepare_patch_frame(assembler, c.shape.mesh, patch.faces, c.boundary, parents);
   p.displacement = patch_frame::glue_displacement(p.frame);
   PatchRequest& request = p.request;
   request.sampling.sampler.temperature = c.options.temperature;
@@ -188,28 +223,79 @@ Result<PreparedPatch> prepare_patch(const PatchContext& c, const Assembler& asse
 }
 
 struct GeneratedPatch {
-  Mesh mesh;  // decoded faces, shape frame, before the glue translation
-  PatchResult result;
-  int attempts = 0;
+  Mesh mesh;  // the chosen candidate's decoded faces, shape frame, before the glue translation
+  PatchResult result;  // the chosen candidate's
+  std::vector<CandidateReport> candidates;
+  size_t chosen = 0;
 };
 
-// Generates and decodes, resampling a patch that decodes to nothing.
-Result<GeneratedPatch> generate_patch_mesh(PatchGenerator& generator, PreparedPatch& p, const RunOptions& o,
-                                           int32_t id) {
+// The sampling of every candidate and attempt: candidate 0 draws the seeds a run with one
+// candidate draws, the others streams of their own.
+uint64_t candidate_seed(uint64_t seed, int32_t id, int candidate, int attempt) {
+  if (candidate == 0) return derive_seed(seed, seed_sampling, id, attempt);
+  return derive_seed(mix64(seed + uint64_t(candidate)), seed_candidates, id, attempt);
+}
+
+// Greedy candidates would all be the same: after the first, they sample (0.5 when the run is
+// greedy, unless the options say otherwise).
+float candidate_temperature(const RunOptions& o) {
+  if (o.candidate_temperature) return *o.candidate_temperature;
+  return o.temperature > 0 ? o.temperature : 0.5f;
+}
+
+// What a patch's request keeps of its candidates while they are generated: the faces of each
+// one's last attempt, decoded once (by the retry check).
+struct DecodedCandidates {
+  std::vector<PostprocessedMesh> decoded;
+};
+
+void set_sampling(PatchRequest& request, const RunOptions& o, const PatchGenerator& generator, int32_t id,
+                  const Mesh& patch_local, DecodedCandidates& decoded) {
+  request.patch_local = &patch_local;
+  request.candidates = o.candidates;
+  request.max_attempts = o.retries + 1;
+  const float others = candidate_temperature(o);
+  request.vary = [seed = o.seed, id, others](int candidate, int attempt, PatchSampling& sampling) {
+    sampling.sampler.seed = candidate_seed(seed, id, candidate, attempt);
+    if (candidate > 0) sampling.sampler.temperature = others;
+  };
+  decoded.decoded.assign(size_t(o.candidates), {});
+  const bool swap_xz = generator.decode_swaps_xz();
+  // A candidate that decodes to no face is resampled.
+  request.accept = [&decoded, swap_xz](int candidate, const PatchResult& result) {
+    PostprocessedMesh& d = decoded.decoded[size_t(candidate)];
+    d = patch_frame::decode_patch_tokens(result.tokens, result.stop == StopReason::eos, swap_xz);
+    return !d.mesh.faces.empty();
+  };
+}
+
+// The candidates of a patch: scored when there are several, the best kept (ties: the first).
+GeneratedPatch choose_candidate(std::vector<PatchResult>& results, DecodedCandidates& decoded, const PreparedPatch& p,
+                                uint64_t seed, int32_t id) {
   GeneratedPatch g;
-  p.request.patch_local = &p.frame.patch_local;
-  PostprocessedMesh decoded;
-  for (int attempt = 0; attempt <= o.retries; ++attempt) {
-    g.attempts = attempt + 1;
-    p.request.sampling.sampler.seed = derive_seed(o.seed, seed_sampling, id, attempt);
-    MM_ASSIGN_OR_RETURN(g.result, generator.generate(p.request));
-    if (g.result.stop == StopReason::interrupted) return Status(ErrorCode::interrupted, "interrupted");
-    decoded = patch_frame::decode_patch_tokens(g.result.tokens, g.result.stop == StopReason::eos,
-                                               generator.decode_swaps_xz());
-    if (!decoded.mesh.faces.empty()) break;
-    g.result.stop = StopReason::decode_failure;
+  double best = INFINITY;
+  for (size_t c = 0; c < results.size(); ++c) {
+    PatchResult& r = results[c];
+    Mesh& mesh = decoded.decoded[c].mesh;
+    if (mesh.faces.empty()) r.stop = StopReason::decode_failure;
+    CandidateReport& report = g.candidates.emplace_back();
+    report.generated_tokens = r.tokens.size();
+    report.stop_reason = stop_reason_name(r.stop);
+    report.attempts = r.attempts;
+    report.faces = mesh.faces.size();
+    if (results.size() > 1) {
+      FitOptions fit;
+      fit.seed = derive_seed(seed, seed_fit, id);
+      report.fit = score_patch_fit(mesh, p.frame.patch_local, fit);
+      report.scored = true;
+      if (report.fit.score < best) {
+        best = report.fit.score;
+        g.chosen = c;
+      }
+    }
   }
-  g.mesh = std::move(decoded.mesh);
+  g.result = std::move(results[g.chosen]);
+  g.mesh = std::move(decoded.decoded[g.chosen].mesh);
   for (Vec3& v : g.mesh.vertices) v = p.frame.to_local.invert(v);
   return g;
 }
@@ -235,17 +321,23 @@ Status assemble_generated(Assembler& assembler, const GeneratedPatch& g, const P
   return write_mesh(o.dump_dir + name, generated);
 }
 
-PatchReport describe_patch(int32_t id, const PatchInfo& patch, const PreparedPatch& p, const GeneratedPatch& g,
-                           const Shape& shape) {
+PatchReport describe_patch(int32_t id, const PatchInfo& patch, const PreparedPatch& p, GeneratedPatch& g,
+                           const Shape& shape, const PatchSchedule& schedule, double seconds) {
   PatchReport pr;
   pr.id = id;
+  pr.wave = schedule.wave[id];
+  pr.parents = schedule.parents[id];
+  pr.candidates = std::move(g.candidates);
+  pr.chosen = g.chosen;
   pr.input_faces = patch.faces.size();
   pr.boundary_faces = p.frame.boundary.size();
-  pr.attempts = g.attempts;
-  pr.seconds = g.result.seconds();
+  pr.attempts = g.result.attempts;
+  pr.seconds = seconds;
   pr.prompt_tokens = static_cast<int>(g.result.prompt_tokens);
   pr.generated_tokens = g.result.tokens.size();
-  pr.tokens_per_second = pr.seconds > 0 ? pr.generated_tokens / pr.seconds : 0.0;
+  size_t all_tokens = 0;  // of every candidate: the work the seconds paid for
+  for (const CandidateReport& c : pr.candidates) all_tokens += c.generated_tokens;
+  pr.tokens_per_second = pr.seconds > 0 ? double(all_tokens) / pr.seconds : 0.0;
   pr.stop_reason = stop_reason_name(g.result.stop);
   for (int a = 0; a < 3; ++a) pr.displacement[a] = p.displacement[a] / shape.to_shape.scale;
   return pr;
@@ -329,12 +421,34 @@ nlohmann::json RunReport::to_json() const {
   j["patches_total"] = patches_total;
   j["patches_generated"] = patches_generated;
   j["stopped_at_max_faces"] = stopped_at_max_faces;
+  j["waves"] = waves;
+  j["candidates"] = candidates;
+  j["parallel_patches"] = parallel_patches;
   j["seconds"] = {{"load", load_seconds},         {"segment", segment_seconds},   {"order", order_seconds},
                   {"prepare", prepare_seconds},   {"generate", generate_seconds}, {"assemble", assemble_seconds},
                   {"finish", finish_seconds},     {"write", write_seconds},       {"total", total_seconds}};
   nlohmann::json list = nlohmann::json::array();
   for (const PatchReport& p : patches) {
+    nlohmann::json candidate_list = nlohmann::json::array();
+    for (const CandidateReport& c : p.candidates) {
+      nlohmann::json cj = {{"generated_tokens", c.generated_tokens}, {"stop_reason", c.stop_reason},
+                           {"attempts", c.attempts}, {"faces", c.faces}};
+      if (c.scored) {
+        // JSON has no infinity: a candidate that cannot be scored (no face) has a null score.
+        const auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+        cj["score"] = number(c.fit.score);
+        cj["chamfer"] = number(c.fit.chamfer);
+        cj["normal_agreement"] = c.fit.normal_agreement;
+        cj["open_edges"] = c.fit.open_edges;
+        cj["open_edges_inside"] = c.fit.open_edges_inside;
+      }
+      candidate_list.push_back(std::move(cj));
+    }
     list.push_back({{"id", p.id},
+                    {"wave", p.wave},
+                    {"parents", p.parents},
+                    {"candidates", std::move(candidate_list)},
+                    {"chosen", p.chosen},
                     {"input_faces", p.input_faces},
                     {"boundary_faces", p.boundary_faces},
                     {"prompt_tokens", p.prompt_tokens},
@@ -367,36 +481,76 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   MM_ASSIGN_OR_RETURN(const Shape shape, load_shape(o, report));
   MM_ASSIGN_OR_RETURN(const std::unique_ptr<PatchGenerator> generator, open_generator(o, make_generator));
   report.generator = generator->description();
+  report.candidates = o.candidates;
+  report.parallel_patches = o.parallel_patches;
+  MM_RETURN_IF_ERROR(check_batch_memory(o, *generator));
   segment_options.patch_faces = o.patch_faces > 0 ? o.patch_faces : generator->patch_faces();
   timer.end(RunStage::load, report.load_seconds);
 
   MM_ASSIGN_OR_RETURN(const Segmentation segmentation, segment_shape(o, shape, segment_options));
   timer.end(RunStage::segment, report.segment_seconds);
 
-  const Plan plan = order_patches(shape.mesh, segmentation, o.up_axis);
-  report.patches_total = plan.patches.size();
-  timer.set_patches_total(plan.patches.size());
   MM_ASSIGN_OR_RETURN(const PatchContext context, make_patch_context(o, shape, *generator));
+  const Plan plan = order_patches(shape.mesh, segmentation, o.up_axis, context.boundary.margin);
+  report.patches_total = plan.patches.size();
+  report.waves = plan.schedule.waves.size();
+  timer.set_patches_total(plan.patches.size());
   timer.end(RunStage::order, report.order_seconds);
 
+  // Waves in order, each in chunks of patches prepared, generated together and assembled in the
+  // order's sequence. A patch sees only its parents' faces, all assembled in earlier waves, so
+  // neither the chunk nor the number of patches decoding at once changes any result.
   Assembler assembler(patch_frame::boundary_index_cell(shape.mesh, segment_options.patch_faces));
-  for (const int32_t id : plan.order) {
-    if (interrupted()) return Status(ErrorCode::interrupted, "interrupted");
-    if (o.max_faces > 0 && assembler.n_faces() >= static_cast<size_t>(o.max_faces)) {
-      report.stopped_at_max_faces = true;
-      break;
+  const size_t chunk_size = 4 * size_t(o.parallel_patches);
+  const auto full = [&] { return o.max_faces > 0 && assembler.n_faces() >= static_cast<size_t>(o.max_faces); };
+  for (const std::vector<int32_t>& wave : plan.schedule.waves) {
+    for (size_t first = 0; first < wave.size() && !report.stopped_at_max_faces; first += chunk_size) {
+      if (interrupted()) return Status(ErrorCode::interrupted, "interrupted");
+      if (full()) {
+        report.stopped_at_max_faces = true;
+        break;
+      }
+      const std::span<const int32_t> ids(wave.data() + first, std::min(chunk_size, wave.size() - first));
+      std::vector<PreparedPatch> prepared;
+      prepared.reserve(ids.size());
+      std::vector<DecodedCandidates> decoded(ids.size());
+      std::vector<PatchRequest> requests;
+      requests.reserve(ids.size());
+      for (size_t i = 0; i < ids.size(); ++i) {
+        const int32_t id = ids[i];
+        MM_ASSIGN_OR_RETURN(PreparedPatch p, prepare_patch(context, assembler, plan.patches[id], id, plan.schedule.parents[id]));
+        prepared.push_back(std::move(p));
+        requests.push_back(std::move(prepared.back().request));
+        set_sampling(requests.back(), o, *generator, id, prepared.back().frame.patch_local, decoded[i]);
+      }
+      timer.step(report.prepare_seconds);
+      MM_ASSIGN_OR_RETURN(std::vector<std::vector<PatchResult>> results,
+                          generator->generate(requests, o.parallel_patches * o.candidates));
+      for (const std::vector<PatchResult>& candidates : results)
+        for (const PatchResult& r : candidates)
+          if (r.stop == StopReason::interrupted) return Status(ErrorCode::interrupted, "interrupted");
+      timer.step(report.generate_seconds);
+      for (size_t i = 0; i < ids.size(); ++i) {
+        if (full()) {
+          report.stopped_at_max_faces = true;
+          break;
+        }
+        const int32_t id = ids[i];
+        const PatchInfo& patch = plan.patches[id];
+        double seconds = results[i].empty() ? 0.0 : results[i][0].encode_seconds;
+        for (const PatchResult& r : results[i]) seconds += r.decode_seconds;
+        GeneratedPatch generated = choose_candidate(results[i], decoded[i], prepared[i], o.seed, id);
+        timer.step(report.generate_seconds);
+        PatchReport& pr =
+            report.patches.emplace_back(describe_patch(id, patch, prepared[i], generated, shape, plan.schedule, seconds));
+        MM_RETURN_IF_ERROR(assemble_generated(assembler, generated, prepared[i], patch, id, shape, o, pr));
+        for (const CandidateReport& c : pr.candidates) report.generated_tokens += c.generated_tokens;
+        ++report.patches_generated;
+        timer.step(report.assemble_seconds);
+        timer.patch_done(pr);
+      }
     }
-    const PatchInfo& patch = plan.patches[id];
-    MM_ASSIGN_OR_RETURN(PreparedPatch prepared, prepare_patch(context, assembler, patch, id));
-    timer.step(report.prepare_seconds);
-    MM_ASSIGN_OR_RETURN(const GeneratedPatch generated, generate_patch_mesh(*generator, prepared, o, id));
-    timer.step(report.generate_seconds);
-    PatchReport& pr = report.patches.emplace_back(describe_patch(id, patch, prepared, generated, shape));
-    MM_RETURN_IF_ERROR(assemble_generated(assembler, generated, prepared, patch, id, shape, o, pr));
-    report.generated_tokens += pr.generated_tokens;
-    ++report.patches_generated;
-    timer.step(report.assemble_seconds);
-    timer.patch_done(pr);
+    if (report.stopped_at_max_faces) break;
   }
   timer.end(RunStage::patches, report.assemble_seconds);
 

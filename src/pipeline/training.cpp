@@ -12,6 +12,7 @@
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/pipeline/order.h"
+#include "meshmosaic/pipeline/schedule.h"
 #include "meshmosaic/pipeline/centroid_grid.h"
 #include "meshmosaic/pipeline/segment.h"
 #include "patch_frame.h"
@@ -80,7 +81,13 @@ Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const Training
   const std::vector<PatchInfo> patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches);
 
   TrainingDraw draw;
-  draw.order = bfs_patch_order(patches, o.up_axis);
+  BoundaryOptions boundary_options;
+  boundary_options.max_faces = o.max_boundary_faces;
+  boundary_options.margin = o.boundary_margin * bounding_box(mesh).diagonal();
+  // Patches in the sequence run_meshmosaic assembles them, each seeing its parents only.
+  const PatchSchedule schedule =
+      schedule_patches(mesh, patches, bfs_patch_order(patches, o.up_axis), boundary_options.margin);
+  draw.order = schedule.sequence();
   draw.labels = std::move(segmentation.labels);
 
   SurfaceSamples global_samples;
@@ -88,10 +95,6 @@ Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const Training
     MM_ASSIGN_OR_RETURN(global_samples,
                         sample_surface(mesh, o.n_points, derive_seed(seed, patch_frame::seed_global_points, 0)));
   }
-  BoundaryOptions boundary_options;
-  boundary_options.max_faces = o.max_boundary_faces;
-  boundary_options.margin = o.boundary_margin * bounding_box(mesh).diagonal();
-
   // Ground truth stands in for generated faces: the input faces of the patches before this one,
   // in the shape frame, as one mesh (earlier_faces maps its faces back to the input's), or the
   // oracle's assembly of their target tokens.
@@ -107,15 +110,19 @@ Result<TrainingDraw> make_training_draw(Mesh mesh, uint64_t seed, const Training
   for (size_t step = 0; step < draw.order.size(); ++step) {
     const int32_t id = draw.order[step];
     const PatchInfo& patch = patches[id];
+    const std::vector<int32_t>& parents = schedule.parents[id];
     patch_frame::PatchFrame frame;
     if (o.oracle_boundary) {
-      frame = patch_frame::prepare_patch_frame(oracle_assembly, mesh, patch.faces, boundary_options);
+      frame = patch_frame::prepare_patch_frame(oracle_assembly, mesh, patch.faces, boundary_options, parents);
     } else {
       const auto nearby = [&](const BoundingBox& box) {
         NearbyFaces n;
-        n.ids = earlier_index.faces_in(box);
-        std::vector<int32_t> input_faces(n.ids.size());
-        for (size_t i = 0; i < n.ids.size(); ++i) input_faces[i] = earlier_faces[n.ids[i]];
+        std::vector<int32_t> input_faces;
+        for (int32_t e : earlier_index.faces_in(box)) {
+          if (!std::binary_search(parents.begin(), parents.end(), draw.labels[earlier_faces[e]])) continue;
+          n.ids.push_back(e);
+          input_faces.push_back(earlier_faces[e]);
+        }
         n.mesh = patch_frame::extract_faces(mesh, input_faces);
         return n;
       };

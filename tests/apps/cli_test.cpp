@@ -160,6 +160,32 @@ TEST(MeshmosaicCli, WithoutModelTheDemoModelRunsAndSaysSo) {
   EXPECT_NE(testing_util::read_bytes(out), testing_util::read_bytes(hot));
 }
 
+// Best of N with the demo model: every patch line lists its candidates' scores, the kept one in
+// brackets, the report has them all; out-of-range batch options are usage errors before any work.
+TEST(MeshmosaicCli, CandidatesAndParallelPatchesWithTheDemoModel) {
+  TempDir dir;
+  const std::string boat = testing_util::data_path("boat.obj"), out = dir.file("out.obj");
+  const RunResult r = run("meshmosaic " + boat + " " + out + " --candidates 3 --parallel-patches 4 --report " +
+                              dir.file("r.json"), dir, "MESHMOSAIC_MODEL=");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_GT(count(r.err, "candidates (score, tokens, stop):"), 0u) << r.err;
+  EXPECT_NE(r.err.find("["), std::string::npos) << r.err;
+  const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("r.json")));
+  EXPECT_EQ(report["candidates"], 3);
+  EXPECT_EQ(report["parallel_patches"], 4);
+  for (const auto& patch : report["patches"]) {
+    ASSERT_EQ(patch["candidates"].size(), 3u);
+    EXPECT_TRUE(patch["candidates"][0].contains("score"));
+  }
+  for (const char* bad : {"--candidates 0", "--candidates 17", "--parallel-patches 0", "--parallel-patches 65",
+                          "--candidates 16 --parallel-patches 8", "--candidate-temperature -1"}) {
+    const RunResult e = run("meshmosaic " + boat + " " + dir.file("bad.obj") + " " + bad, dir, "MESHMOSAIC_MODEL=");
+    EXPECT_EQ(e.exit_code, 1) << bad << ": " << e.err;
+    EXPECT_EQ(count(e.err, "meshmosaic: error: "), 1u) << bad << ": " << e.err;
+    EXPECT_FALSE(std::filesystem::exists(dir.file("bad.obj"))) << bad;
+  }
+}
+
 // $MESHMOSAIC_MODEL takes the place of the demo model, silently; a bad one is an error naming it.
 TEST(MeshmosaicCli, ModelFromTheEnvironment) {
   TempDir dir;

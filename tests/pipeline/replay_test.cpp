@@ -202,6 +202,37 @@ TEST(Replay, StagesPartitionTheWallTime) {
     EXPECT_NE(table.find(what), std::string::npos) << what;
 }
 
+// Patches generated together and candidates: the same mesh as one patch at a time, every
+// candidate replaying the patch's tokens (n candidates cost n times the tokens and steps).
+TEST(Replay, ParallelPatchesAndCandidates) {
+  TempDir dir;
+  ReplayOptions o = replay_options("teapot.obj", tiny_model(dir, "gru,prefix"));
+  o.parallel_patches = 1;
+  o.output_path = dir.file("one.ply");
+  auto one = run_replay(o);
+  ASSERT_TRUE(one.ok()) << one.status().message();
+  o.parallel_patches = 6;
+  o.candidates = 3;
+  o.output_path = dir.file("batched.ply");
+  auto batched = run_replay(o);
+  ASSERT_TRUE(batched.ok()) << batched.status().message();
+  EXPECT_EQ(testing_util::read_bytes(dir.file("one.ply")), testing_util::read_bytes(dir.file("batched.ply")));
+  ASSERT_EQ(batched->patches.size(), one->patches.size());
+  for (size_t i = 0; i < one->patches.size(); ++i) {
+    EXPECT_EQ(batched->patches[i].candidates, 3);
+    EXPECT_EQ(batched->patches[i].generated_tokens, 3 * one->patches[i].generated_tokens);
+    EXPECT_EQ(batched->patches[i].decode_steps, 3 * one->patches[i].decode_steps);
+  }
+  EXPECT_EQ(batched->run.parallel_patches, 6);
+  EXPECT_GT(batched->run.waves, 1u);
+  const double covered = batched->load_seconds + batched->segment_seconds + batched->prepare_seconds +
+                         batched->encoder_seconds + batched->prefill_seconds + batched->decode_seconds +
+                         batched->oracle_seconds + batched->generate_other_seconds + batched->assemble_seconds +
+                         batched->write_seconds + batched->other_seconds;
+  EXPECT_NEAR(covered, batched->total_seconds, 1e-6 * batched->total_seconds + 1e-9);
+  EXPECT_GE(batched->generate_other_seconds, -1e-3);  // the decoding shares do not overlap
+}
+
 TEST(Replay, DtypesOfTheFile) {
   TempDir dir;
   auto r = run_replay(replay_options("boat.obj", tiny_model(dir, "", DType::bf16)));

@@ -168,15 +168,20 @@ class RecordingGenerator final : public PatchGenerator {
  public:
   RecordingGenerator(std::vector<PatchRequest>* log, std::vector<std::vector<Token>>* oracle_tokens)
       : log_(log), oracle_tokens_(oracle_tokens) {}
-  Result<PatchResult> generate(const PatchRequest& request) override {
-    MM_ASSIGN_OR_RETURN(Tokenization t, tokenize(*request.patch_local, TokenizeMode::in_frame));
-    log_->push_back(request);
-    log_->back().patch_local = nullptr;  // it lives only during the call
-    PatchResult r;
-    r.tokens = std::move(t.serialization.tokens);
-    r.stop = StopReason::eos;
-    oracle_tokens_->push_back(r.tokens);
-    return r;
+  Result<std::vector<std::vector<PatchResult>>> generate(std::span<const PatchRequest> requests, int) override {
+    std::vector<std::vector<PatchResult>> out;
+    for (const PatchRequest& request : requests) {
+      MM_ASSIGN_OR_RETURN(Tokenization t, tokenize(*request.patch_local, TokenizeMode::in_frame));
+      log_->push_back(request);
+      log_->back().patch_local = nullptr;  // it lives only during the call
+      PatchResult r;
+      r.tokens = std::move(t.serialization.tokens);
+      r.stop = StopReason::eos;
+      if (request.accept) request.accept(0, r);
+      oracle_tokens_->push_back(r.tokens);
+      out.push_back({std::move(r)});
+    }
+    return out;
   }
   int points_per_cloud() const override { return 128; }
   bool wants_global_points() const override { return true; }
@@ -184,6 +189,8 @@ class RecordingGenerator final : public PatchGenerator {
   bool decode_swaps_xz() const override { return false; }
   int max_boundary_faces() const override { return 512; }
   int patch_faces() const override { return 2000; }
+  uint64_t sequence_bytes(int64_t) const override { return 0; }
+  uint64_t condition_bytes() const override { return 0; }
   std::string description() const override { return "recorder"; }
 
  private:

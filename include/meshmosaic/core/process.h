@@ -15,6 +15,10 @@ int64_t peak_rss_bytes();
 // A field of /proc/self/status in bytes ("RssFile", "RssAnon", "VmRSS"...); 0 when absent.
 int64_t process_status_bytes(const char* key);
 
+// Memory a new allocation can still get: MemAvailable of /proc/meminfo, or less when the
+// process's cgroup (v2) has a limit (memory.max − memory.current). -1 when unknown.
+int64_t available_memory_bytes();
+
 // 1-minute load average of the machine; -1 when unknown.
 double load_average();
 

@@ -93,7 +93,8 @@ struct PatchJob {
   // The sampling of a candidate's attempt (its seed, above all).
   std::function<PatchSampling(int candidate, int attempt)> sampling;
   // Whether an attempt's output is kept; false: the candidate is tried again, on the same
-  // condition, while attempts remain (an empty decode). Optional: every output is kept.
+  // condition, while attempts remain (an empty decode). Called for every attempt that ends but
+  // an interrupted one, the last included. Optional: every output is kept.
   std::function<bool(int candidate, const PatchOutput& output)> accept;
 };
 

@@ -23,15 +23,18 @@
 
 namespace mm {
 
-// One generate() call of the replay generator (one per patch: a replay never retries).
+// One patch of the replay generator (a replay never retries). With several candidates each
+// replays the oracle's tokens (what a real candidate costs), and the figures are their sums.
+// Decoding seconds of sequences that step together are shared out among them (PatchOutput).
 struct ReplayPatch {
   int32_t id = -1;               // patch id (filled in by run_replay from the run's report)
+  int candidates = 0;
   int64_t prompt_tokens = 0;     // boundary prefix (if on) + BOS, as prefilled
   int64_t generated_tokens = 0;  // the oracle's tokens, cut to the budget (no BOS, no EOS)
-  int64_t decode_steps = 0;      // Session::step calls, as the session counts its tokens
+  int64_t decode_steps = 0;      // decoding steps (the loop's, as the session counts its tokens)
   double oracle_seconds = 0;     // tokenizing the patch's faces (not part of a real rebuild)
-  double encoder_seconds = 0;    // build_patch_condition + Session::create (condition K/V)
-  double prefill_seconds = 0;    // Session::begin on the prompt
+  double encoder_seconds = 0;    // build_patch_condition + the condition K/V
+  double prefill_seconds = 0;    // Session::create and begin on the prompt, and the first draw
   double decode_seconds = 0;     // the draws and steps
 };
 
@@ -72,6 +75,8 @@ struct ReplayOptions {
   int max_patch_tokens = RunOptions{}.max_patch_tokens;
   uint64_t seed = RunOptions{}.seed;              // point-cloud sampling (and the discarded draws)
   float temperature = RunOptions{}.temperature;   // of the discarded draws
+  int candidates = RunOptions{}.candidates;       // each candidate replays the oracle's tokens
+  int parallel_patches = RunOptions{}.parallel_patches;
   std::string output_path;  // the assembled mesh; empty: nothing is written
   std::string json_path;    // ReplayReport::to_json(), written atomically; empty: none
   ProgressCallback progress;  // run_meshmosaic's progress events

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -13,10 +14,18 @@
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/kernels/dtype.h"
+#include "meshmosaic/model/patch_engine.h"
+#include "meshmosaic/pipeline/fit.h"
 #include "meshmosaic/pipeline/generator.h"
 #include "meshmosaic/pipeline/segment.h"
 
 namespace mm {
+
+// Limits of the batch options (usage errors outside them); candidates × parallel patches is the
+// number of sequences decoding together, at most kMaxBatchSequences.
+inline constexpr int kMaxCandidates = 16;
+inline constexpr int kMaxParallelPatches = 64;
+inline constexpr int kDefaultParallelPatches = 4;
 
 struct PatchReport;
 struct RunReport;
@@ -52,6 +61,12 @@ struct RunOptions {
   float temperature = 0.5f;
   bool grammar = false;           // sampler grammar mask
   int retries = 2;
+  int candidates = 1;             // best of N per patch: sampled together, the best fit kept
+  // Of the candidates after the first; unset: `temperature`, or 0.5 when that is 0 (greedy
+  // candidates would all be the first).
+  std::optional<float> candidate_temperature;
+  int parallel_patches = kDefaultParallelPatches;  // patches generated together (output does not depend on it)
+  int64_t memory_limit_bytes = 0; // the batch's up-front check; 0: the memory available now
   int threads = 0;                // 0: OpenMP default (all cores)
   DType kv_dtype = DType::f32;    // KV caches of the model: f32 | f16
   std::string report_path;        // JSON report, written atomically
@@ -61,8 +76,22 @@ struct RunOptions {
   ProgressCallback progress;      // called after every stage and patch; the library prints nothing
 };
 
+// One candidate of a patch (every candidate is scored when there are several).
+struct CandidateReport {
+  size_t generated_tokens = 0;
+  std::string stop_reason;
+  int attempts = 0;
+  size_t faces = 0;  // decoded
+  bool scored = false;
+  PatchFit fit;      // against the patch's input faces, local frame
+};
+
 struct PatchReport {
   int32_t id = 0;
+  int32_t wave = 0;
+  std::vector<int32_t> parents;
+  std::vector<CandidateReport> candidates;
+  size_t chosen = 0;  // the candidate assembled
   size_t input_faces = 0;
   size_t boundary_faces = 0;
   int prompt_tokens = 0;
@@ -82,6 +111,8 @@ struct RunReport {
   size_t input_vertices = 0, input_faces = 0;
   size_t output_vertices = 0, output_faces = 0;
   size_t patches_total = 0, patches_generated = 0;
+  size_t waves = 0;
+  int candidates = 1, parallel_patches = 1;
   bool stopped_at_max_faces = false;
   size_t boundary_edges = 0, non_manifold_edges = 0;
   size_t generated_tokens = 0;

@@ -1,7 +1,7 @@
 // Training samples for the per-patch network, made by the same code inference uses
 // (spec/meshmosaic.md section 3, "Training"): a random FPS+Voronoi segmentation (or inference's
-// automatic one), BFS order, and for every patch exactly what run_meshmosaic would hand the
-// model, with the input faces of the earlier patches (or the oracle's output for them) standing
+// automatic one), BFS order and its waves, and for every patch exactly what run_meshmosaic would
+// hand the model, with the input faces of its parents (or the oracle's output for them) standing
 // in for generated faces. The training file format written by `meshmosaic-trainset` is
 // documented in docs/demo-model.md.
 #pragma once
@@ -41,7 +41,7 @@ struct TrainingOptions {
 
 struct TrainingPatch {
   int32_t patch_id = 0;                // label of the segmentation
-  int32_t order_index = 0;             // position in the BFS order
+  int32_t order_index = 0;             // position in the generation sequence (waves in order, schedule.h)
   std::vector<int32_t> input_faces;    // faces of the (cleaned) mesh, ascending
   std::vector<int32_t> boundary_faces; // nearest first: input faces, or faces of the oracle's assembly
   std::vector<int32_t> boundary_patches;  // the patch of each boundary face (an earlier one)
@@ -55,8 +55,8 @@ struct TrainingPatch {
 struct TrainingDraw {
   Mesh mesh;                       // cleaned, in the shape frame ([-0.95, 0.95])
   std::vector<int32_t> labels;     // (n_faces): patch per face
-  std::vector<int32_t> order;      // BFS order of the patch ids
-  std::vector<TrainingPatch> patches;  // in BFS order
+  std::vector<int32_t> order;      // patch ids in the sequence run_meshmosaic assembles them (PatchSchedule::sequence)
+  std::vector<TrainingPatch> patches;  // in that order
 };
 
 // One segmentation (options.segment; a random one differs per seed) of `mesh` (any frame; it is
