@@ -67,6 +67,11 @@ int main(int argc, char** argv) {
       ->needs(replay_option);
   app.add_option("--candidates", replay.candidates, "with --replay: candidates per patch, each replaying the tokens")
       ->needs(replay_option);
+  app.add_option("--patch-faces", replay.patch_faces, "with --replay: as meshmosaic's (default: the model's)")
+      ->needs(replay_option);
+  app.add_option("--max-patch-tokens", replay.max_patch_tokens,
+                 "with --replay: token budget per patch, as meshmosaic's (a shorter run of the same schedule)")
+      ->needs(replay_option);
   app.add_option("--parallel-patches", replay.parallel_patches,
                  "with --replay: patches generated together (default " + std::to_string(mm::kDefaultParallelPatches) + ")")
       ->needs(replay_option);

@@ -58,7 +58,8 @@ int main(int argc, char** argv) {
                  "sampling temperature of the candidates after the first (default: --temperature, or 0.5 when that is 0)");
   app.add_option("--parallel-patches", o.parallel_patches,
                  "generate up to this many independent patches together (1-" + std::to_string(mm::kMaxParallelPatches) +
-                     "; the output does not depend on it)")
+                     "; 0: " + std::to_string(mm::kDefaultParallelPatches) +
+                     ", fewer with many candidates or little memory; the output does not depend on it)")
       ->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0 = all cores)")->capture_default_str();
   std::string kv_type = "f32";

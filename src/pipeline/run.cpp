@@ -49,10 +49,10 @@ Status validate(const RunOptions& o) {
   if (o.retries < 0) return usage_error("--retries must be >= 0");
   if (o.candidates < 1 || o.candidates > kMaxCandidates)
     return usage_error("--candidates must be in [1, " + std::to_string(kMaxCandidates) + "]");
-  if (o.parallel_patches < 1 || o.parallel_patches > kMaxParallelPatches)
-    return usage_error("--parallel-patches must be in [1, " + std::to_string(kMaxParallelPatches) + "]");
+  if (o.parallel_patches < 0 || o.parallel_patches > kMaxParallelPatches)
+    return usage_error("--parallel-patches must be in [1, " + std::to_string(kMaxParallelPatches) + "] (or 0: automatic)");
   if (o.candidates * o.parallel_patches > kMaxBatchSequences)
-    return usage_error("--candidates × --parallel-patches is " + std::to_string(o.candidates * o.parallel_patches) +
+    return usage_error("--candidates times --parallel-patches is " + std::to_string(o.candidates * o.parallel_patches) +
                        " sequences decoding together; at most " + std::to_string(kMaxBatchSequences));
   if (o.candidate_temperature && !(*o.candidate_temperature >= 0 && std::isfinite(*o.candidate_temperature)))
     return usage_error("--candidate-temperature must be >= 0");
@@ -152,22 +152,28 @@ Plan order_patches(const Mesh& mesh, const Segmentation& segmentation, int up_ax
   return plan;
 }
 
-// The batch the options ask for must fit in memory: checked before any work.
-Status check_batch_memory(const RunOptions& o, const PatchGenerator& generator) {
+// The number of patches generated together: the options' (an error when the batch does not fit
+// in memory), or with --parallel-patches 0 the default, lowered until it fits. Checked before any
+// work.
+Result<int> patches_at_once(const RunOptions& o, const PatchGenerator& generator) {
   const uint64_t per_sequence = generator.sequence_bytes(int64_t(o.max_patch_tokens) + 1 + 9 * int64_t(generator.max_boundary_faces()));
-  if (per_sequence == 0) return {};
-  const int sequences = o.candidates * o.parallel_patches;
+  const int64_t available = o.memory_limit_bytes > 0 ? o.memory_limit_bytes : available_memory_bytes();
   // A condition is held from a patch's first sequence to its last: at most one more than the
   // patches decoding at once.
-  const uint64_t need = per_sequence * uint64_t(sequences) + generator.condition_bytes() * uint64_t(o.parallel_patches + 1);
-  const int64_t available = o.memory_limit_bytes > 0 ? o.memory_limit_bytes : available_memory_bytes();
-  if (available < 0 || need <= uint64_t(available)) return {};
+  const auto need = [&](int n) { return per_sequence * uint64_t(o.candidates * n) + generator.condition_bytes() * uint64_t(n + 1); };
+  const auto fits = [&](int n) { return per_sequence == 0 || available < 0 || need(n) <= uint64_t(available); };
+  int n = o.parallel_patches;
+  if (n == 0) {
+    n = std::min(kDefaultParallelPatches, kMaxBatchSequences / o.candidates);
+    while (n > 1 && !fits(n)) --n;
+  }
+  if (fits(n)) return n;
   char text[320];
   std::snprintf(text, sizeof(text),
                 "--parallel-patches %d with --candidates %d needs %.2f GiB (%d decoding sequences of %.2f GiB each and "
                 "their conditions); %.2f GiB of memory is available: lower them, or use --kv-type f16",
-                o.parallel_patches, o.candidates, double(need) / 1073741824.0, sequences,
-                double(per_sequence) / 1073741824.0, double(available) / 1073741824.0);
+                n, o.candidates, double(need(n)) / 1073741824.0, o.candidates * n, double(per_sequence) / 1073741824.0,
+                double(available) / 1073741824.0);
   return usage_error(text);
 }
 
@@ -482,8 +488,8 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   MM_ASSIGN_OR_RETURN(const std::unique_ptr<PatchGenerator> generator, open_generator(o, make_generator));
   report.generator = generator->description();
   report.candidates = o.candidates;
-  report.parallel_patches = o.parallel_patches;
-  MM_RETURN_IF_ERROR(check_batch_memory(o, *generator));
+  MM_ASSIGN_OR_RETURN(const int parallel_patches, patches_at_once(o, *generator));
+  report.parallel_patches = parallel_patches;
   segment_options.patch_faces = o.patch_faces > 0 ? o.patch_faces : generator->patch_faces();
   timer.end(RunStage::load, report.load_seconds);
 
@@ -501,7 +507,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   // order's sequence. A patch sees only its parents' faces, all assembled in earlier waves, so
   // neither the chunk nor the number of patches decoding at once changes any result.
   Assembler assembler(patch_frame::boundary_index_cell(shape.mesh, segment_options.patch_faces));
-  const size_t chunk_size = 4 * size_t(o.parallel_patches);
+  const size_t chunk_size = 4 * size_t(parallel_patches);
   const auto full = [&] { return o.max_faces > 0 && assembler.n_faces() >= static_cast<size_t>(o.max_faces); };
   for (const std::vector<int32_t>& wave : plan.schedule.waves) {
     for (size_t first = 0; first < wave.size() && !report.stopped_at_max_faces; first += chunk_size) {
@@ -525,7 +531,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
       }
       timer.step(report.prepare_seconds);
       MM_ASSIGN_OR_RETURN(std::vector<std::vector<PatchResult>> results,
-                          generator->generate(requests, o.parallel_patches * o.candidates));
+                          generator->generate(requests, parallel_patches * o.candidates));
       for (const std::vector<PatchResult>& candidates : results)
         for (const PatchResult& r : candidates)
           if (r.stop == StopReason::interrupted) return Status(ErrorCode::interrupted, "interrupted");

@@ -177,7 +177,7 @@ TEST(MeshmosaicCli, CandidatesAndParallelPatchesWithTheDemoModel) {
     ASSERT_EQ(patch["candidates"].size(), 3u);
     EXPECT_TRUE(patch["candidates"][0].contains("score"));
   }
-  for (const char* bad : {"--candidates 0", "--candidates 17", "--parallel-patches 0", "--parallel-patches 65",
+  for (const char* bad : {"--candidates 0", "--candidates 17", "--parallel-patches=-1", "--parallel-patches 65",
                           "--candidates 16 --parallel-patches 8", "--candidate-temperature -1"}) {
     const RunResult e = run("meshmosaic " + boat + " " + dir.file("bad.obj") + " " + bad, dir, "MESHMOSAIC_MODEL=");
     EXPECT_EQ(e.exit_code, 1) << bad << ": " << e.err;

@@ -9,6 +9,7 @@
 
 #include "../mesh/test_util.h"
 #include "meshmosaic/mesh/io.h"
+#include "meshmosaic/model/session.h"
 #include "meshmosaic/mesh/preprocess.h"
 #include "meshmosaic/pipeline/boundary.h"
 #include "meshmosaic/pipeline/model_generator.h"
@@ -91,7 +92,9 @@ TEST(Schedule, ParentsAreTheEarlierPatchesWithinTheMarginAndWavesFollowThem) {
                                .empty();
         const bool parent = std::binary_search(parents.begin(), parents.end(), q);
         EXPECT_EQ(parent, near) << "patch " << p << ", earlier patch " << q << ", margin " << margin;
-        if (std::binary_search(patches[p].touching.begin(), patches[p].touching.end(), q)) EXPECT_TRUE(parent);
+        if (std::binary_search(patches[p].touching.begin(), patches[p].touching.end(), q)) {
+          EXPECT_TRUE(parent);
+        }
         if (parent) wave = std::max(wave, s.wave[q] + 1);
       }
       EXPECT_EQ(s.wave[p], wave) << "patch " << p;
@@ -102,7 +105,9 @@ TEST(Schedule, ParentsAreTheEarlierPatchesWithinTheMarginAndWavesFollowThem) {
       widest = std::max(widest, w.size());
       listed += w.size();
       for (size_t i = 0; i < w.size(); ++i) {
-        if (i > 0) EXPECT_LT(position_of[w[i - 1]], position_of[w[i]]);  // the order's sequence
+        if (i > 0) {
+          EXPECT_LT(position_of[w[i - 1]], position_of[w[i]]);  // the order's sequence
+        }
         for (size_t j = 0; j < i; ++j)
           EXPECT_FALSE(std::binary_search(patches[w[i]].touching.begin(), patches[w[i]].touching.end(), w[j]));
       }
@@ -240,7 +245,26 @@ TEST(BatchRun, MemoryForTheBatchIsCheckedUpFront) {
   EXPECT_FALSE(std::filesystem::exists(o.output_path));
   o.memory_limit_bytes = int64_t(1) << 34;
   o.max_faces = 1;
-  EXPECT_TRUE(run_meshmosaic(o, model_generator_factory()).ok());
+  auto fits = run_meshmosaic(o, model_generator_factory());
+  ASSERT_TRUE(fits.ok()) << fits.status().message();
+  EXPECT_EQ(fits->parallel_patches, 8);
+
+  // Automatic: the default, lowered to what fits (here: room for exactly three patches).
+  auto loaded = load_pipeline_model(model);
+  ASSERT_TRUE(loaded.ok());
+  const ModelConfig& config = loaded->model.config();
+  const uint64_t sequence = session_bytes(loaded->model, DType::f32, o.max_patch_tokens + 1 + 9 * config.extensions.max_boundary_faces);
+  const uint64_t condition = condition_kv_bytes(loaded->model, config.context_tokens());
+  o.parallel_patches = 0;
+  o.memory_limit_bytes = int64_t(sequence * 4 * 3 + condition * 4);
+  auto automatic = run_meshmosaic(o, model_generator_factory());
+  ASSERT_TRUE(automatic.ok()) << automatic.status().message();
+  EXPECT_EQ(automatic->parallel_patches, 3);
+  o.candidates = 16;
+  o.memory_limit_bytes = int64_t(1) << 34;
+  automatic = run_meshmosaic(o, model_generator_factory());
+  ASSERT_TRUE(automatic.ok()) << automatic.status().message();
+  EXPECT_EQ(automatic->parallel_patches, 4);  // 64 sequences at most
 }
 
 }  // namespace

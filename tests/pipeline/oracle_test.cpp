@@ -206,7 +206,7 @@ TEST(Pipeline, BadOptionsFailBeforeAnyWork) {
       {"temperature", [](RunOptions& o) { o.temperature = -0.5f; }, ErrorCode::usage},
       {"candidates_0", [](RunOptions& o) { o.candidates = 0; }, ErrorCode::usage},
       {"candidates_max", [](RunOptions& o) { o.candidates = kMaxCandidates + 1; }, ErrorCode::usage},
-      {"parallel_0", [](RunOptions& o) { o.parallel_patches = 0; }, ErrorCode::usage},
+      {"parallel_negative", [](RunOptions& o) { o.parallel_patches = -1; }, ErrorCode::usage},
       {"parallel_max", [](RunOptions& o) { o.parallel_patches = kMaxParallelPatches + 1; }, ErrorCode::usage},
       {"sequences_max", [](RunOptions& o) { o.candidates = 16, o.parallel_patches = 5; }, ErrorCode::usage},
       {"candidate_temperature", [](RunOptions& o) { o.candidate_temperature = -0.5f; }, ErrorCode::usage},

@@ -25,7 +25,7 @@ namespace mm {
 // number of sequences decoding together, at most kMaxBatchSequences.
 inline constexpr int kMaxCandidates = 16;
 inline constexpr int kMaxParallelPatches = 64;
-inline constexpr int kDefaultParallelPatches = 4;
+inline constexpr int kDefaultParallelPatches = 8;
 
 struct PatchReport;
 struct RunReport;
@@ -65,7 +65,9 @@ struct RunOptions {
   // Of the candidates after the first; unset: `temperature`, or 0.5 when that is 0 (greedy
   // candidates would all be the first).
   std::optional<float> candidate_temperature;
-  int parallel_patches = kDefaultParallelPatches;  // patches generated together (output does not depend on it)
+  // Patches generated together (the output does not depend on it); 0: kDefaultParallelPatches,
+  // fewer when the candidates or the memory available call for it.
+  int parallel_patches = 0;
   int64_t memory_limit_bytes = 0; // the batch's up-front check; 0: the memory available now
   int threads = 0;                // 0: OpenMP default (all cores)
   DType kv_dtype = DType::f32;    // KV caches of the model: f32 | f16
@@ -112,7 +114,7 @@ struct RunReport {
   size_t output_vertices = 0, output_faces = 0;
   size_t patches_total = 0, patches_generated = 0;
   size_t waves = 0;
-  int candidates = 1, parallel_patches = 1;
+  int candidates = 1, parallel_patches = 1;  // parallel_patches: as the run chose it
   bool stopped_at_max_faces = false;
   size_t boundary_edges = 0, non_manifold_edges = 0;
   size_t generated_tokens = 0;
