@@ -71,6 +71,18 @@ EdgeStats edge_stats(const Mesh& mesh) {
   return stats;
 }
 
+std::vector<std::pair<int32_t, int32_t>> open_edges(const Mesh& mesh) {
+  const auto edges = sorted_edges(mesh);
+  std::vector<std::pair<int32_t, int32_t>> open;
+  for (size_t i = 0; i < edges.size();) {
+    size_t j = i + 1;
+    while (j < edges.size() && edges[j] == edges[i]) ++j;
+    if (j - i == 1) open.push_back(edges[i]);
+    i = j;
+  }
+  return open;
+}
+
 CleanReport clean_mesh(Mesh& mesh) {
   CleanReport report;
   report.n_input_faces = mesh.faces.size();

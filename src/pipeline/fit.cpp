@@ -19,25 +19,6 @@ using Edge = std::pair<int32_t, int32_t>;  // (min, max) vertex indices
 // patch's size whatever the options (the search radius grows to keep the test exact).
 constexpr size_t kMaxPieces = 1024;
 
-// Edges used by exactly one face, sorted. A face's repeated index makes no edge (as edge_stats).
-std::vector<Edge> open_edges(const Mesh& mesh) {
-  std::vector<Edge> edges;  // (3 * n_faces) at most
-  edges.reserve(3 * mesh.faces.size());
-  for (const Face& f : mesh.faces)
-    for (int k = 0; k < 3; ++k) {
-      const int32_t a = f[k], b = f[(k + 1) % 3];
-      if (a != b) edges.emplace_back(std::min(a, b), std::max(a, b));
-    }
-  std::sort(edges.begin(), edges.end());
-  std::vector<Edge> open;
-  for (size_t i = 0; i < edges.size();) {
-    size_t j = i + 1;
-    while (j < edges.size() && edges[j] == edges[i]) ++j;
-    if (j - i == 1) open.push_back(edges[i]);
-    i = j;
-  }
-  return open;
-}
 
 double segment_distance_squared(const Vec3& p, const Vec3& a, const Vec3& b) {
   const Vec3 ab = b - a;

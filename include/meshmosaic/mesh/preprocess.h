@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "meshmosaic/core/status.h"
@@ -30,6 +31,8 @@ struct EdgeStats {
   size_t non_manifold_edges = 0;  // edges with more than two incident faces
 };
 EdgeStats edge_stats(const Mesh& mesh);
+// The boundary edges themselves, as (min, max) vertex pairs, ascending.
+std::vector<std::pair<int32_t, int32_t>> open_edges(const Mesh& mesh);
 
 struct CleanReport {
   size_t n_input_faces = 0;            // faces before cleaning
