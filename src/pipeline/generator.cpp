@@ -57,6 +57,16 @@ class OracleGenerator final : public PatchGenerator {
     return out;
   }
 
+  int points_per_cloud() const override { return 0; }
+  bool wants_global_points() const override { return false; }
+  bool global_points_in_patch_frame() const override { return false; }
+  bool decode_swaps_xz() const override { return false; }
+  int max_boundary_faces() const override { return stands_in_for_.extensions.max_boundary_faces; }
+  int patch_faces() const override { return patch_faces_for_window(stands_in_for_.decoder.window); }
+  uint64_t sequence_bytes(int64_t) const override { return 0; }
+  uint64_t condition_bytes() const override { return 0; }
+  std::string description() const override { return "oracle (tokenizer self-test, no network)"; }
+
  private:
   static Result<PatchResult> tokens_of(const PatchRequest& request) {
     const auto start = std::chrono::steady_clock::now();
@@ -75,18 +85,6 @@ class OracleGenerator final : public PatchGenerator {
     return result;
   }
 
- public:
-  int points_per_cloud() const override { return 0; }
-  bool wants_global_points() const override { return false; }
-  bool global_points_in_patch_frame() const override { return false; }
-  bool decode_swaps_xz() const override { return false; }
-  int max_boundary_faces() const override { return stands_in_for_.extensions.max_boundary_faces; }
-  int patch_faces() const override { return patch_faces_for_window(stands_in_for_.decoder.window); }
-  uint64_t sequence_bytes(int64_t) const override { return 0; }
-  uint64_t condition_bytes() const override { return 0; }
-  std::string description() const override { return "oracle (tokenizer self-test, no network)"; }
-
- private:
   const ModelConfig stands_in_for_ = *preset_config("deepmesh-0.5b");
 };
 
