@@ -165,7 +165,7 @@ TEST(MeshmosaicCli, WithoutModelTheDemoModelRunsAndSaysSo) {
 TEST(MeshmosaicCli, CandidatesAndParallelPatchesWithTheDemoModel) {
   TempDir dir;
   const std::string boat = testing_util::data_path("boat.obj"), out = dir.file("out.obj");
-  const RunResult r = run("meshmosaic " + boat + " " + out + " --candidates 3 --parallel-patches 4 --report " +
+  const RunResult r = run("meshmosaic " + boat + " " + out + " --candidates 3 --parallel-patches 4 --max-patch-tokens 150 --report " +
                               dir.file("r.json"), dir, "MESHMOSAIC_MODEL=");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_GT(count(r.err, "candidates (score, tokens, stop):"), 0u) << r.err;

@@ -166,7 +166,8 @@ TEST(BatchRun, OutputDoesNotDependOnParallelPatches) {
       EXPECT_EQ(bytes, first) << "oracle, " << n << " patches at once";
     }
   }
-  // Spot in small patches: waves of up to 7 patches, split in chunks of 4 when one patch decodes at a time.
+  // The teapot in small patches: 63 patches in 28 waves of up to 5, split in chunks of 4 when one
+  // patch decodes at a time.
   const std::string model = tiny_model(dir);
   for (int candidates : {1, 2}) {
     std::string first;
@@ -174,6 +175,7 @@ TEST(BatchRun, OutputDoesNotDependOnParallelPatches) {
     for (int n : {1, 8}) {
       RunOptions o = model_run(model, dir.file("model" + std::to_string(candidates) + "_" + std::to_string(n) + ".obj"));
       o.input_path = testing_util::data_path("spot.obj");
+      o.patch_faces = 100;
       o.max_patch_tokens = 40;
       o.candidates = candidates;
       o.parallel_patches = n;
