@@ -121,51 +121,13 @@ int32_t SamplingLoop::end(StopReason reason) {
 
 Result<Generation> generate(Session& session, Sampler& sampler, std::span<const int32_t> prompt,
                             const GenerateOptions& options) {
-  Session* s = &session;
-  Sampler* r = &sampler;
-  MM_ASSIGN_OR_RETURN(std::vector<Generation> out, generate_batch(std::span<Session* const>(&s, 1),
-                                                                  std::span<Sampler* const>(&r, 1),
-                                                                  std::span<const std::span<const int32_t>>(&prompt, 1),
-                                                                  std::span<const GenerateOptions>(&options, 1)));
-  return std::move(out[0]);
-}
-
-Result<std::vector<Generation>> generate_batch(std::span<Session* const> sessions, std::span<Sampler* const> samplers,
-                                               std::span<const std::span<const int32_t>> prompts,
-                                               std::span<const GenerateOptions> options) {
-  const size_t n = sessions.size();
-  if (samplers.size() != n || prompts.size() != n || options.size() != n)
-    return internal_error("generate_batch: one sampler, prompt and options per session");
-  std::vector<SamplingLoop> loops;
-  loops.reserve(n);
-  std::vector<size_t> live;  // indices of the sequences still generating
-  std::vector<int32_t> tokens;  // their next tokens
-  for (size_t i = 0; i < n; ++i) {
-    loops.emplace_back(sessions[i]->model().config(), *samplers[i], options[i]);
-    MM_ASSIGN_OR_RETURN(const int32_t token, loops[i].start(*sessions[i], prompts[i]));
-    if (token < 0) continue;
-    live.push_back(i);
-    tokens.push_back(token);
+  SamplingLoop loop(session.model().config(), sampler, options);
+  MM_ASSIGN_OR_RETURN(int32_t token, loop.start(session, prompt));
+  while (token >= 0) {
+    MM_ASSIGN_OR_RETURN(const std::span<const float> logits, session.step(token));
+    token = loop.next(session, logits);
   }
-  // Every live sequence takes its token in one batched step; the finished ones leave.
-  std::vector<Session*> batch;
-  while (!live.empty()) {
-    batch.clear();
-    for (size_t i : live) batch.push_back(sessions[i]);
-    MM_RETURN_IF_ERROR(Session::step_batch(batch, tokens));
-    size_t kept = 0;
-    for (size_t i : live) {
-      const int32_t token = loops[i].next(*sessions[i], sessions[i]->logits());
-      if (token < 0) continue;
-      live[kept] = i;
-      tokens[kept++] = token;
-    }
-    live.resize(kept);
-    tokens.resize(kept);
-  }
-  std::vector<Generation> out;
-  for (SamplingLoop& loop : loops) out.push_back(std::move(loop.generation));
-  return out;
+  return std::move(loop.generation);
 }
 
 }  // namespace mm

@@ -72,8 +72,8 @@ struct Generation {
   StopReason stop = StopReason::budget;
 };
 
-// One sequence's sampling loop, a token at a time: generate, generate_batch and the patch
-// engine's scheduler drive it. `sampler` and `options` must outlive it.
+// One sequence's sampling loop, a token at a time: generate and the patch engine's batched
+// scheduler (generate_patches) drive it. `sampler` and `options` must outlive it.
 class SamplingLoop {
  public:
   SamplingLoop(const ModelConfig& config, Sampler& sampler, const GenerateOptions& options);
@@ -98,12 +98,5 @@ class SamplingLoop {
 // begin(prompt), then sample / step until EOS, the budget, no allowed token or cancellation.
 Result<Generation> generate(Session& session, Sampler& sampler, std::span<const int32_t> prompt,
                             const GenerateOptions& options);
-
-// The same for several sequences at once (one sampler, prompt and options each): all live
-// sequences step together (Session::step_batch), and each leaves when it ends. Every sequence's
-// generation is exactly what generate() gives it alone.
-Result<std::vector<Generation>> generate_batch(std::span<Session* const> sessions, std::span<Sampler* const> samplers,
-                                               std::span<const std::span<const int32_t>> prompts,
-                                               std::span<const GenerateOptions> options);
 
 }  // namespace mm
