@@ -244,7 +244,7 @@ BoundarySelection select_boundary_faces(const std::function<NearbyFaces(const Bo
 }
 
 std::vector<size_t> groups_within_margin(const Mesh& input, const std::vector<int32_t>& patch_faces,
-                                         const std::vector<const std::vector<int32_t>*>& groups, double margin) {
+                                         const std::vector<FaceGroup>& groups, double margin) {
   std::vector<size_t> near;
   if (patch_faces.empty()) return near;
   BoundarySelector selector(input, patch_faces, BoundaryOptions{1, margin});
@@ -253,10 +253,13 @@ std::vector<size_t> groups_within_margin(const Mesh& input, const std::vector<in
   Mesh part;
   std::vector<int32_t> ids, remap(input.vertices.size(), -1);
   for (size_t g = 0; g < groups.size(); ++g) {
+    // No centroid of a group outside the search box can be chosen.
+    const BoundingBox& group_box = groups[g].box;
+    if ((group_box.min - box.max).maxCoeff() > 0 || (box.min - group_box.max).maxCoeff() > 0) continue;
     part.vertices.clear();
     part.faces.clear();
     ids.clear();
-    for (int32_t f : *groups[g]) {
+    for (int32_t f : *groups[g].faces) {
       const Face& t = input.faces[f];
       if (!inside((input.vertices[t[0]] + input.vertices[t[1]] + input.vertices[t[2]]) / 3.0)) continue;
       Face local;

@@ -19,35 +19,20 @@ PatchSchedule schedule_patches(const Mesh& input, const std::vector<PatchInfo>& 
   schedule.parents.resize(n);
   schedule.wave.assign(n, -1);
   std::vector<BoundingBox> boxes(n);
-  std::vector<double> reach(n, 0.0);  // largest distance from a face's centroid to its corners
-  for (size_t p = 0; p < n; ++p) {
-    boxes[p] = bounding_box(input, patches[p].faces);
-    for (int32_t f : patches[p].faces) {
-      const Face& t = input.faces[f];
-      const Vec3 c = (input.vertices[t[0]] + input.vertices[t[1]] + input.vertices[t[2]]) / 3.0;
-      for (int32_t v : t) reach[p] = std::max(reach[p], (input.vertices[v] - c).norm());
-    }
-  }
+  for (size_t p = 0; p < n; ++p) boxes[p] = bounding_box(input, patches[p].faces);
   std::vector<int32_t> earlier;  // ids of the patches before the current one
-  std::vector<const std::vector<int32_t>*> groups;
+  std::vector<FaceGroup> groups;
   std::vector<int32_t> group_ids;
   for (const int32_t p : order) {
     std::vector<int32_t>& parents = schedule.parents[p];
     groups.clear();
     group_ids.clear();
-    // Only patches whose box comes near can have a face within the margin (centroids within the
-    // margin plus both reaches, as the boundary selection looks at them).
-    const double pad = (margin + reach[p]) * (1 + 1e-6) + 1e-9;
     for (const int32_t q : earlier) {
-      const bool touching = std::binary_search(patches[p].touching.begin(), patches[p].touching.end(), q);
-      if (touching) {
-        parents.push_back(q);
+      if (std::binary_search(patches[p].touching.begin(), patches[p].touching.end(), q)) {
+        parents.push_back(q);  // a shared vertex: at distance 0
         continue;
       }
-      const bool apart = ((boxes[q].min.array() - boxes[p].max.array()) > pad).any() ||
-                         ((boxes[p].min.array() - boxes[q].max.array()) > pad).any();
-      if (apart) continue;
-      groups.push_back(&patches[q].faces);
+      groups.push_back({&patches[q].faces, boxes[q]});
       group_ids.push_back(q);
     }
     for (size_t g : groups_within_margin(input, patches[p].faces, groups, margin)) parents.push_back(group_ids[g]);

@@ -41,10 +41,15 @@ BoundarySelection select_boundary_faces(const std::function<NearbyFaces(const Bo
                                         double max_face_reach, const Mesh& input,
                                         const std::vector<int32_t>& patch_faces, const BoundaryOptions& options);
 
-// Which of `groups` (each a list of faces of `input`: another patch's faces) has a face within
-// `margin` of the patch's faces, a face's distance measured as above: indices into `groups`,
-// ascending. The cost follows the faces of each group near the patch.
+// Which of `groups` (another patch's faces of `input`, with their bounding box) has a face
+// within `margin` of the patch's faces, a face's distance measured as above: indices into
+// `groups`, ascending. A group whose box lies too far from the patch is not looked at; for the
+// others the cost follows their faces near the patch.
+struct FaceGroup {
+  const std::vector<int32_t>* faces = nullptr;
+  BoundingBox box;
+};
 std::vector<size_t> groups_within_margin(const Mesh& input, const std::vector<int32_t>& patch_faces,
-                                         const std::vector<const std::vector<int32_t>*>& groups, double margin);
+                                         const std::vector<FaceGroup>& groups, double margin);
 
 }  // namespace mm
