@@ -50,6 +50,19 @@ Result<RunReport> oracle_run(const ReplayOptions& replay, int patch_faces, const
   return run_meshmosaic(o);
 }
 
+// The stages of a replay, summed; each one is checked not to be negative (beyond rounding).
+double stage_sum(const ReplayReport& r) {
+  const double stages[] = {r.load_seconds,     r.segment_seconds, r.prepare_seconds, r.encoder_seconds,
+                           r.prefill_seconds,  r.decode_seconds,  r.oracle_seconds,  r.generate_other_seconds,
+                           r.assemble_seconds, r.write_seconds,   r.other_seconds};
+  double sum = 0;
+  for (double s : stages) {
+    EXPECT_GE(s, -1e-9);
+    sum += s;
+  }
+  return sum;
+}
+
 // The replay's tokens, boundaries and mesh are the oracle run's, with every model extension off and on.
 TEST(Replay, TokensAndMeshAreTheOracleRunsAndEveryTokenIsStepped) {
   TempDir dir;
@@ -168,15 +181,7 @@ TEST(Replay, StagesPartitionTheWallTime) {
   auto r = run_replay(o);
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_FALSE(std::filesystem::exists(dir.file("replay.ply")));  // no output asked for, none written
-  const double stages[] = {r->load_seconds,    r->segment_seconds, r->prepare_seconds,        r->encoder_seconds,
-                           r->prefill_seconds, r->decode_seconds,  r->oracle_seconds,         r->generate_other_seconds,
-                           r->assemble_seconds, r->write_seconds,  r->other_seconds};
-  double sum = 0;
-  for (double s : stages) {
-    EXPECT_GE(s, -1e-9);
-    sum += s;
-  }
-  EXPECT_NEAR(sum, r->total_seconds, 1e-9 * r->total_seconds);
+  EXPECT_NEAR(stage_sum(*r), r->total_seconds, 1e-9 * r->total_seconds);
   EXPECT_GE(r->load_seconds, r->model_load_seconds);
   // What no stage covers is small (a generous bound: the shared machine may preempt anywhere).
   EXPECT_LE(r->other_seconds, 0.05 * r->total_seconds + 0.05);
@@ -225,12 +230,7 @@ TEST(Replay, ParallelPatchesAndCandidates) {
   }
   EXPECT_EQ(batched->run.parallel_patches, 6);
   EXPECT_GT(batched->run.waves, 1u);
-  const double covered = batched->load_seconds + batched->segment_seconds + batched->prepare_seconds +
-                         batched->encoder_seconds + batched->prefill_seconds + batched->decode_seconds +
-                         batched->oracle_seconds + batched->generate_other_seconds + batched->assemble_seconds +
-                         batched->write_seconds + batched->other_seconds;
-  EXPECT_NEAR(covered, batched->total_seconds, 1e-6 * batched->total_seconds + 1e-9);
-  EXPECT_GE(batched->generate_other_seconds, -1e-3);  // the decoding shares do not overlap
+  EXPECT_NEAR(stage_sum(*batched), batched->total_seconds, 1e-6 * batched->total_seconds + 1e-9);
 }
 
 TEST(Replay, DtypesOfTheFile) {
