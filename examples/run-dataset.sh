@@ -9,7 +9,7 @@ export LC_ALL=C
 
 readonly SELF="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/$(basename "${BASH_SOURCE[0]}")"
 readonly TOOL="run-dataset.sh"
-readonly CSV_HEADER="mesh,status,seconds,ref_faces,gen_faces,hd,cd_l1,cd_l2_x1e3,nc,f1,ecd,ef1,watertight"
+readonly CSV_HEADER="mesh,status,seconds,ref_faces,gen_faces,hd,cd_l1,cd_l2_x1e3,nc,f1,ecd,ef1,watertight,fit,poor_patches,fallback_patches"
 readonly EMPTY_METRICS=",,,,,,,,,"  # the 10 columns after seconds, for failure rows
 
 usage() {
@@ -19,14 +19,16 @@ Usage: run-dataset.sh [options] IN_DIR OUT_DIR [-- MESHMOSAIC_OPTIONS...]
 Converts every mesh (.obj .ply .off .stl .drc, searched recursively) of IN_DIR with meshmosaic,
 evaluates each output against its input with meshmosaic-eval, and writes into OUT_DIR:
   results.csv   one row per mesh: mesh,status,seconds,ref_faces,gen_faces,hd,cd_l1,cd_l2_x1e3,
-                nc,f1,ecd,ef1,watertight
+                nc,f1,ecd,ef1,watertight,fit,poor_patches,fallback_patches (meshmosaic's report)
   summary.md    means over the meshes with status ok (the layout of the paper's Table 1)
   summary.csv   the same figures, one row
   meshes/       the generated meshes       rows/  one finished row per mesh
+  reports/      meshmosaic's JSON report per mesh
   logs/         stderr of both tools per mesh
 
 Meshes that already have a row are skipped, so an interrupted run is resumed by running the same
-command again. Failures become rows (status convert_failed, convert_timeout or eval_failed) and do
+command again. Failures become rows (status convert_failed, convert_timeout, eval_failed, or
+poor_fit when meshmosaic's --require-fit found the output poor: it is still evaluated) and do
 not stop the run.
 
 Options:
@@ -76,8 +78,20 @@ csv_field() {
   fi
 }
 
-row_status() {  # the status column of a row file (the 12th field from the end)
-  awk -F, '{ print $(NF-11) }' "$1" 2>/dev/null
+row_status() {  # the status column of a row file (the 15th field from the end)
+  awk -F, '{ print $(NF-14) }' "$1" 2>/dev/null
+}
+
+# "fit,poor_patches,fallback_patches" of a meshmosaic report (empty fields when it has none): the
+# top-level keys, which dump(2) indents by two spaces, the fit's own figure by four.
+report_fit() {
+  awk '
+    /^  "fit": \{/ { in_fit = 1; next }
+    in_fit && /^    "fit": / { v = $2; sub(/,$/, "", v); fit = v }
+    /^  [^ ]/ { in_fit = 0 }
+    /^  "poor_patches": / { v = $2; sub(/,$/, "", v); poor = v }
+    /^  "fallback_patches": / { v = $2; sub(/,$/, "", v); fell = v }
+    END { printf "%s,%s,%s", fit, poor, fell }' "$1" 2>/dev/null || printf ',,'
 }
 
 # ---- one mesh (run by the parallel runner as `run-dataset.sh __one REL`) ---------------------------
@@ -88,11 +102,12 @@ one_mesh() {
   local out_mesh="$MMDS_OUT/meshes/$stem.$MMDS_EXT"
   local row="$MMDS_OUT/rows/$rel.csv"
   local log="$MMDS_OUT/logs/$rel.log"
+  local report="$MMDS_OUT/reports/$rel.json"
   if [[ -f "$row" ]]; then
     if [[ "$MMDS_RETRY" != 1 || "$(row_status "$row")" == ok ]]; then return 0; fi
   fi
-  mkdir -p "$(dirname "$out_mesh")" "$(dirname "$row")" "$(dirname "$log")" || return 1
-  rm -f "$out_mesh"
+  mkdir -p "$(dirname "$out_mesh")" "$(dirname "$row")" "$(dirname "$log")" "$(dirname "$report")" || return 1
+  rm -f "$out_mesh" "$report"
 
   local convert_args=() eval_args=()
   mapfile -d '' convert_args < "$MMDS_CONVERT_ARGS"
@@ -106,11 +121,16 @@ one_mesh() {
     echo "## meshmosaic $rel"
   } > "$log"
   t0="$(now)"
-  "${limit[@]}" "$MMDS_CONVERT" "$in_mesh" "$out_mesh" --threads "$MMDS_THREADS" "${convert_args[@]}" \
-    >> "$log" 2>&1 < /dev/null
+  "${limit[@]}" "$MMDS_CONVERT" "$in_mesh" "$out_mesh" --threads "$MMDS_THREADS" --report "$report" \
+    "${convert_args[@]}" >> "$log" 2>&1 < /dev/null
   rc=$?
   t1="$(now)"
   seconds="$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.3f", b - a }')"
+  if [[ $rc -eq 5 ]]; then  # --require-fit: written, but poor
+    status="poor_fit"
+    echo "## meshmosaic exit 5: poor fit" >> "$log"
+    rc=0
+  fi
   if [[ $rc -ne 0 ]]; then
     if [[ -n "$MMDS_TIMEOUT" && ( $rc -eq 124 || $rc -eq 137 ) ]]; then status="convert_timeout"; else status="convert_failed"; fi
     echo "## meshmosaic exit $rc" >> "$log"
@@ -123,14 +143,15 @@ one_mesh() {
     local values
     values="$(printf '%s\n' "$out" | sed -n 2p)"
     if [[ $rc -ne 0 || -z "$values" ]]; then
-      status="eval_failed"
+      [[ "$status" == ok ]] && status="eval_failed"
       echo "## meshmosaic-eval exit $rc" >> "$log"
     else
       metrics="$values"
     fi
   fi
   local tmp="$row.tmp.$$"
-  printf '%s,%s,%s,%s\n' "$(csv_field "$rel")" "$status" "$seconds" "$metrics" > "$tmp" && mv -f "$tmp" "$row"
+  printf '%s,%s,%s,%s,%s\n' "$(csv_field "$rel")" "$status" "$seconds" "$metrics" "$(report_fit "$report")" > "$tmp" &&
+    mv -f "$tmp" "$row"
   printf '%s: [%s] %s (%s s)\n' "$TOOL" "$status" "$rel" "$seconds" >&2
   return 0
 }
@@ -235,18 +256,22 @@ write_summary() {
   figures="$(awk -F, -v total="${#meshes[@]}" -v pending="$pending" '
     NR == 1 { next }
     {
-      status = $(NF-11)
+      status = $(NF-14)
       if (status != "ok") { failed++; next }
-      ok++; sec += $(NF-10); hd += $(NF-7); l1 += $(NF-6); l2 += $(NF-5); nc += $(NF-4)
-      f1 += $(NF-3); ecd += $(NF-2); ef1 += $(NF-1); wt += $NF
+      ok++; sec += $(NF-13); hd += $(NF-10); l1 += $(NF-9); l2 += $(NF-8); nc += $(NF-7)
+      f1 += $(NF-6); ecd += $(NF-5); ef1 += $(NF-4); wt += $(NF-3)
+      if ($(NF-2) != "") { fits++; fit += $(NF-2) }
+      fell += $NF
     }
     END {
       printf "%d,%d,%d,%d", total, ok, failed, pending
-      if (ok > 0) printf ",%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.4f,%.3f\n", hd/ok, l1/ok, l2/ok, nc/ok, f1/ok, ecd/ok, ef1/ok, wt/ok, sec/ok
-      else printf ",,,,,,,,,\n"
+      if (ok > 0) printf ",%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.4f,%.3f", hd/ok, l1/ok, l2/ok, nc/ok, f1/ok, ecd/ok, ef1/ok, wt/ok, sec/ok
+      else printf ",,,,,,,,,"
+      if (fits > 0) printf ",%.4f,%d\n", fit/fits, fell
+      else printf ",,%d\n", fell
     }' "$results")"
   tmp="$(mktemp "$out_dir/.summary.XXXXXX")"
-  { echo "meshes,ok,failed,pending,hd,cd_l1,cd_l2_x1e3,nc,f1,ecd,ef1,watertight_fraction,mean_seconds"; echo "$figures"; } > "$tmp"
+  { echo "meshes,ok,failed,pending,hd,cd_l1,cd_l2_x1e3,nc,f1,ecd,ef1,watertight_fraction,mean_seconds,mean_fit,fallback_patches"; echo "$figures"; } > "$tmp"
   mv -f "$tmp" "$out_dir/summary.csv"
 
   local f
@@ -257,11 +282,11 @@ write_summary() {
     echo
     echo "Input: \`$in_dir\`. Protocol: $(cat "$out_dir/protocol.txt" 2>/dev/null)."
     echo
-    echo "| meshes | ok | failed | pending | HD | CD-L1 | CD-L2 (x1e3) | NC | F1 | ECD | EF1 | watertight | mean s |"
-    echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    echo "| meshes | ok | failed | pending | HD | CD-L1 | CD-L2 (x1e3) | NC | F1 | ECD | EF1 | watertight | mean s | fit | fell back |"
+    echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     local wt="${f[11]:-}"
     [[ -n "$wt" ]] && wt="$(awk -v w="$wt" 'BEGIN { printf "%.1f%%", 100 * w }')"
-    echo "| ${f[0]} | ${f[1]} | ${f[2]} | ${f[3]} | ${f[4]:-} | ${f[5]:-} | ${f[6]:-} | ${f[7]:-} | ${f[8]:-} | ${f[9]:-} | ${f[10]:-} | $wt | ${f[12]:-} |"
+    echo "| ${f[0]} | ${f[1]} | ${f[2]} | ${f[3]} | ${f[4]:-} | ${f[5]:-} | ${f[6]:-} | ${f[7]:-} | ${f[8]:-} | ${f[9]:-} | ${f[10]:-} | $wt | ${f[12]:-} | ${f[13]:-} | ${f[14]:-} |"
     echo
     echo "Means over the meshes with status ok; failed and pending meshes are not in the means."
     if [[ "${f[2]}" -gt 0 ]]; then
@@ -283,7 +308,7 @@ write_summary() {
   mv -f "$tmp" "$out_dir/summary.md"
 }
 
-mkdir -p "$out_dir/rows" "$out_dir/logs" "$out_dir/meshes" || die_input "$out_dir: cannot create subfolders"
+mkdir -p "$out_dir/rows" "$out_dir/logs" "$out_dir/meshes" "$out_dir/reports" || die_input "$out_dir: cannot create subfolders"
 if [[ $summary_only -eq 1 ]]; then
   write_summary
   cat "$out_dir/summary.md"

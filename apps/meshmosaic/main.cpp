@@ -61,6 +61,17 @@ int main(int argc, char** argv) {
                      "; 0: " + std::to_string(mm::kDefaultParallelPatches) +
                      ", fewer with many candidates or little memory; the output does not depend on it)")
       ->capture_default_str();
+  app.add_option("--min-fit", o.min_fit,
+                 "resample (within --retries) every candidate whose fit to its input patch is below this, in [0, 1]; "
+                 "a patch or mesh below it is poor (default " + std::to_string(mm::kDefaultMinFit).substr(0, 3) + ", no resampling)");
+  std::string fallback = "none";
+  app.add_option("--fallback", fallback,
+                 "none | decimate: replace each patch that stays poor by its input faces decimated (its border kept), "
+                 "and on a closed input close every seam")
+      ->capture_default_str();
+  bool require_fit = false;
+  app.add_flag("--require-fit", require_fit,
+               "exit with code " + std::to_string(mm::kExitPoorFit) + " when the output is poor (it is still written)");
   app.add_option("--threads", o.threads, "worker threads (0 = all cores)")->capture_default_str();
   std::string kv_type = "f32";
   app.add_option("--kv-type", kv_type, "KV cache dtype: f32 | f16 (half the cache bytes read per token)")->capture_default_str();
@@ -77,6 +88,9 @@ int main(int argc, char** argv) {
   const mm::Result<mm::DType> kv = mm::parse_kv_dtype(kv_type, "--kv-type");
   if (!kv.ok()) return mm::report_error(tool, kv.status());
   o.kv_dtype = *kv;
+  const mm::Result<mm::Fallback> fallback_mode = mm::parse_fallback(fallback);
+  if (!fallback_mode.ok()) return mm::report_error(tool, fallback_mode.status());
+  o.fallback = *fallback_mode;
   if (o.model_path.empty() && !o.oracle) {
     if (const auto found = mm::find_default_model()) {
       o.model_path = found->path;
@@ -92,9 +106,11 @@ int main(int argc, char** argv) {
   if (!report.ok()) return mm::report_error(tool, report.status());
   if (!quiet) {
     mm::print_max_faces_stop(tool, *report, o.max_faces);
-    std::fprintf(stderr, "meshmosaic: %s: %zu faces -> %s: %zu faces in %zu patches, %.1fs (%zu boundary edges, %zu non-manifold edges)\n",
+    mm::print_poor_fit_warning(tool, *report);
+    std::fprintf(stderr, "meshmosaic: %s: %zu faces -> %s: %zu faces in %zu patches, %.1fs (%zu boundary edges, %zu non-manifold edges), %s\n",
                  o.input_path.c_str(), report->input_faces, o.output_path.c_str(), report->output_faces,
-                 report->patches_generated, report->total_seconds, report->boundary_edges, report->non_manifold_edges);
+                 report->patches_generated, report->total_seconds, report->boundary_edges, report->non_manifold_edges,
+                 mm::fit_summary(*report).c_str());
   }
-  return 0;
+  return require_fit && report->poor() ? mm::kExitPoorFit : 0;
 }

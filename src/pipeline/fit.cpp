@@ -87,6 +87,25 @@ double abs_dot_sum(const std::vector<Vec3>& query_normals, const std::vector<Vec
   return sum;
 }
 
+// How many query samples have a target sample within match_distance whose normal agrees (up to
+// sign) with theirs: near a crease the nearest sample may lie across it, another one not.
+size_t count_matched(const SurfaceSamples& query, const PointTree& target, const std::vector<Vec3>& target_normals,
+                     const FitOptions& options) {
+  const double radius_squared = options.match_distance * options.match_distance;
+  std::vector<uint8_t> matched(query.points.size(), 0);  // (n_query)
+  const int64_t n = static_cast<int64_t>(query.points.size());
+#pragma omp parallel for schedule(dynamic, 256)
+  for (int64_t i = 0; i < n; ++i) {
+    const Vec3& normal = query.normals[static_cast<size_t>(i)];
+    matched[static_cast<size_t>(i)] = target.any_within(query.points[static_cast<size_t>(i)], radius_squared, [&](int32_t k) {
+      return std::abs(normal.dot(target_normals[static_cast<size_t>(k)])) >= options.match_min_dot;
+    });
+  }
+  size_t count = 0;
+  for (uint8_t m : matched) count += m;
+  return count;
+}
+
 }  // namespace
 
 PatchFit score_patch_fit(const Mesh& candidate, const Mesh& patch, const FitOptions& options) {
@@ -120,7 +139,18 @@ PatchFit score_patch_fit(const Mesh& candidate, const Mesh& patch, const FitOpti
                                            double(2 * n));
   // No inside edge adds nothing, whatever the penalty (0 x infinity would be NaN).
   fit.score = fit.chamfer + (fit.open_edges_inside ? options.open_edge_penalty * double(fit.open_edges_inside) : 0.0);
+  fit.precision = double(count_matched(c, patch_tree, p.normals, options)) / double(n);
+  fit.recall = double(count_matched(p, candidate_tree, c.normals, options)) / double(n);
+  const double sum = fit.precision + fit.recall;
+  fit.f1 = sum > 0 ? 2 * fit.precision * fit.recall / sum : 0.0;
+  const double hole_share = std::min(1.0, double(fit.open_edges_inside) / double(3 * candidate.faces.size()));
+  fit.fit = fit.f1 * (1 - hole_share);
   return fit;
+}
+
+bool better_fit(const PatchFit& a, const PatchFit& b) {
+  if (a.fit != b.fit) return a.fit > b.fit;
+  return a.score < b.score;
 }
 
 }  // namespace mm

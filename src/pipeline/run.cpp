@@ -9,6 +9,7 @@
 #include <filesystem>
 
 #include "meshmosaic/core/atomic_file.h"
+#include "meshmosaic/core/printable.h"
 #include "meshmosaic/core/process.h"
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
@@ -20,6 +21,7 @@
 #include "meshmosaic/tokenizer/detokenizer.h"
 #include "meshmosaic/tokenizer/quantize.h"
 #include "meshmosaic/tokenizer/serializer.h"
+#include "fallback.h"
 #include "patch_frame.h"
 
 namespace mm {
@@ -56,6 +58,7 @@ Status validate(const RunOptions& o) {
                        " sequences decoding together; at most " + std::to_string(kMaxBatchSequences));
   if (o.candidate_temperature && !(*o.candidate_temperature >= 0 && std::isfinite(*o.candidate_temperature)))
     return usage_error("--candidate-temperature must be >= 0");
+  if (o.min_fit && !(*o.min_fit >= 0 && *o.min_fit <= 1)) return usage_error("--min-fit must be in [0, 1]");
   if (o.memory_limit_bytes < 0) return usage_error("the memory limit must be >= 0");
   if (o.threads < 0) return usage_error("--threads must be >= 0");
   if (o.oracle && !o.model_path.empty()) return usage_error("--oracle and --model exclude each other");
@@ -95,6 +98,7 @@ struct Shape {
   Mesh mesh;
   SimilarityTransform to_shape;  // input frame -> shape frame
   CleanReport cleaned;           // with the input face of every kept face (labels files count those)
+  bool closed = false;           // no edge with one face
 };
 
 Result<std::unique_ptr<PatchGenerator>> open_generator(const RunOptions& o, const GeneratorFactory& make_generator) {
@@ -112,6 +116,7 @@ Result<Shape> load_shape(const RunOptions& o, RunReport& report) {
   if (shape.mesh.faces.empty()) return input_error(o.input_path + ": no faces left after removing degenerate faces");
   shape.to_shape = normalization_transform(bounding_box(shape.mesh), 0.95);
   apply_transform(shape.mesh, shape.to_shape);
+  shape.closed = edge_stats(shape.mesh).boundary_edges == 0;
   return shape;
 }
 
@@ -249,10 +254,11 @@ float candidate_temperature(const RunOptions& o) {
   return o.temperature > 0 ? o.temperature : 0.5f;
 }
 
-// What a patch's request keeps of its candidates while they are generated: the faces of each
-// one's last attempt, decoded once (by the retry check).
+// What a patch's request keeps of its candidates while they are generated: the faces and the fit
+// of each one's last attempt, decoded and scored once (by the retry check).
 struct DecodedCandidates {
   std::vector<PostprocessedMesh> decoded;
+  std::vector<PatchFit> fit;
 };
 
 void set_sampling(PatchRequest& request, const RunOptions& o, const PatchGenerator& generator, int32_t id,
@@ -266,20 +272,24 @@ void set_sampling(PatchRequest& request, const RunOptions& o, const PatchGenerat
     if (candidate > 0) sampling.sampler.temperature = others;
   };
   decoded.decoded.assign(size_t(o.candidates), {});
+  decoded.fit.assign(size_t(o.candidates), {});
   const bool swap_xz = generator.decode_swaps_xz();
-  // A candidate that decodes to no face is resampled.
-  request.accept = [&decoded, swap_xz](int candidate, const PatchResult& result) {
+  FitOptions fit_options;
+  fit_options.seed = derive_seed(o.seed, seed_fit, id);
+  // A candidate that decodes to no face, or with --min-fit fits worse, is resampled.
+  request.accept = [&decoded, &patch_local, swap_xz, fit_options, min_fit = o.min_fit](int candidate,
+                                                                                      const PatchResult& result) {
     PostprocessedMesh& d = decoded.decoded[size_t(candidate)];
     d = patch_frame::decode_patch_tokens(result.tokens, result.stop == StopReason::eos, swap_xz);
-    return !d.mesh.faces.empty();
+    PatchFit& fit = decoded.fit[size_t(candidate)];
+    fit = score_patch_fit(d.mesh, patch_local, fit_options);
+    return !d.mesh.faces.empty() && (!min_fit || fit.fit >= *min_fit);
   };
 }
 
-// The candidates of a patch: scored when there are several, the best kept (ties: the first).
-GeneratedPatch choose_candidate(std::vector<PatchResult>& results, DecodedCandidates& decoded, const PreparedPatch& p,
-                                uint64_t seed, int32_t id) {
+// The candidates of a patch: the best fit kept (ties: the first).
+GeneratedPatch choose_candidate(std::vector<PatchResult>& results, DecodedCandidates& decoded, const PreparedPatch& p) {
   GeneratedPatch g;
-  double best = INFINITY;
   for (size_t c = 0; c < results.size(); ++c) {
     PatchResult& r = results[c];
     Mesh& mesh = decoded.decoded[c].mesh;
@@ -289,16 +299,8 @@ GeneratedPatch choose_candidate(std::vector<PatchResult>& results, DecodedCandid
     report.stop_reason = stop_reason_name(r.stop);
     report.attempts = r.attempts;
     report.faces = mesh.faces.size();
-    if (results.size() > 1) {
-      FitOptions fit;
-      fit.seed = derive_seed(seed, seed_fit, id);
-      report.fit = score_patch_fit(mesh, p.frame.patch_local, fit);
-      report.scored = true;
-      if (report.fit.score < best) {
-        best = report.fit.score;
-        g.chosen = c;
-      }
-    }
+    report.fit = decoded.fit[c];
+    if (c > 0 && better_fit(report.fit, g.candidates[g.chosen].fit)) g.chosen = c;
   }
   g.result = std::move(results[g.chosen]);
   g.mesh = std::move(decoded.decoded[g.chosen].mesh);
@@ -327,6 +329,28 @@ Status assemble_generated(Assembler& assembler, const GeneratedPatch& g, const P
   return write_mesh(o.dump_dir + name, generated);
 }
 
+// Whether --fallback decimate has anything to do: a poor patch, or an open or non-manifold edge
+// in the output of a closed input.
+bool needs_fallback(const Mesh& assembled, const RunReport& report, bool input_closed) {
+  if (report.poor_patches > 0) return true;
+  const EdgeStats edges = edge_stats(assembled);
+  return input_closed && (edges.boundary_edges > 0 || edges.non_manifold_edges > 0);
+}
+
+// The patches that fell back and every patch's faces in the output after the fallback pass
+// (`fell_back` in the order of report.patches).
+void count_output_faces(const std::vector<int32_t>& face_patch, const std::vector<uint8_t>& fell_back, RunReport& report) {
+  std::vector<size_t> faces(report.patches_total, 0);
+  for (int32_t p : face_patch)
+    if (p >= 0) ++faces[size_t(p)];
+  for (size_t k = 0; k < report.patches.size(); ++k) {
+    PatchReport& pr = report.patches[k];
+    pr.fell_back = fell_back[k];
+    pr.output_faces = faces[size_t(pr.id)];
+    report.fallback_patches += pr.fell_back;
+  }
+}
+
 PatchReport describe_patch(int32_t id, const PatchInfo& patch, const PreparedPatch& p, GeneratedPatch& g,
                            const Shape& shape, const PatchSchedule& schedule, double seconds) {
   PatchReport pr;
@@ -345,16 +369,29 @@ PatchReport describe_patch(int32_t id, const PatchInfo& patch, const PreparedPat
   for (const CandidateReport& c : pr.candidates) all_tokens += c.generated_tokens;
   pr.tokens_per_second = pr.seconds > 0 ? double(all_tokens) / pr.seconds : 0.0;
   pr.stop_reason = stop_reason_name(g.result.stop);
+  pr.fit = pr.candidates[pr.chosen].fit;
   for (int a = 0; a < 3; ++a) pr.displacement[a] = p.displacement[a] / shape.to_shape.scale;
   return pr;
 }
 
-// Clean-up, orientation, back to the input frame, patch colours, edge counts.
-Result<Mesh> finish_mesh(const Assembler& assembler, const Shape& shape, const RunOptions& o, RunReport& report) {
-  Mesh out = assembler.mesh();  // assembly dropped faces with a repeated corner and repeated faces
-  const std::vector<int32_t>& face_patch = assembler.face_patch();
+// How the whole output is scored against the input, in the shape frame ([-0.95, 0.95] on the
+// longest side): 16 times a patch's samples over a surface some 10 times a patch's, so about
+// half the match distance keeps the sampling's own misses as rare (about 1e-5 on a sphere).
+FitOptions mesh_fit_options(uint64_t seed) {
+  FitOptions options;
+  options.samples = 65536;
+  options.seed = derive_seed(seed, seed_fit, ~uint64_t(0));
+  options.match_distance = 0.025;
+  options.border_distance = 0.01;
+  return options;
+}
+
+// Clean-up, orientation, the fit, back to the input frame, patch colours, edge counts.
+Result<Mesh> finish_mesh(Mesh out, const std::vector<int32_t>& face_patch, const Shape& shape, const RunOptions& o,
+                         RunReport& report) {
   if (out.faces.empty()) return model_error(o.input_path + ": no patch produced any face; nothing to write");
   fix_orientation(out);
+  report.fit = score_patch_fit(out, shape.mesh, mesh_fit_options(o.seed));
   invert_transform(out, shape.to_shape);
   if (o.color_patches) {
     out.face_colors.resize(out.faces.size());
@@ -366,6 +403,20 @@ Result<Mesh> finish_mesh(const Assembler& assembler, const Shape& shape, const R
   report.output_vertices = out.n_vertices();
   report.output_faces = out.n_faces();
   return out;
+}
+
+nlohmann::json fit_json(const PatchFit& fit) {
+  // JSON has no infinity: what cannot be scored (no face) is null.
+  const auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  return {{"fit", fit.fit},
+          {"f1", fit.f1},
+          {"precision", fit.precision},
+          {"recall", fit.recall},
+          {"score", number(fit.score)},
+          {"chamfer", number(fit.chamfer)},
+          {"normal_agreement", fit.normal_agreement},
+          {"open_edges", fit.open_edges},
+          {"open_edges_inside", fit.open_edges_inside}};
 }
 
 // Wall time per stage, and the progress events.
@@ -418,6 +469,24 @@ const char* run_stage_name(RunStage stage) {
   return "unknown";
 }
 
+Result<Fallback> parse_fallback(const std::string& text) {
+  if (text == "none") return Fallback::none;
+  if (text == "decimate") return Fallback::decimate;
+  return usage_error("--fallback must be none or decimate, not '" + printable(text) + "'");
+}
+
+bool RunReport::poor() const {
+  if (fit.fit < min_fit) return true;
+  for (const PatchReport& p : patches)
+    if (p.poor && !p.fell_back) return true;
+  return false;
+}
+
+const char* RunReport::fit_words() const {
+  if (poor()) return "poor";
+  return fit.fit >= kGoodFit ? "good" : "fair";
+}
+
 nlohmann::json RunReport::to_json() const {
   nlohmann::json j;
   j["generator"] = generator;
@@ -428,6 +497,13 @@ nlohmann::json RunReport::to_json() const {
   j["patches_generated"] = patches_generated;
   j["stopped_at_max_faces"] = stopped_at_max_faces;
   j["waves"] = waves;
+  j["fit"] = fit_json(fit);
+  j["fit_words"] = fit_words();
+  j["min_fit"] = min_fit;
+  j["input_closed"] = input_closed;
+  j["poor_patches"] = poor_patches;
+  j["fallback_patches"] = fallback_patches;
+  j["zipped_seams"] = zipped_seams;
   j["candidates"] = candidates;
   j["parallel_patches"] = parallel_patches;
   j["seconds"] = {{"load", load_seconds},         {"segment", segment_seconds},   {"order", order_seconds},
@@ -437,18 +513,8 @@ nlohmann::json RunReport::to_json() const {
   for (const PatchReport& p : patches) {
     nlohmann::json candidate_list = nlohmann::json::array();
     for (const CandidateReport& c : p.candidates) {
-      nlohmann::json cj = {{"generated_tokens", c.generated_tokens}, {"stop_reason", c.stop_reason},
-                           {"attempts", c.attempts}, {"faces", c.faces}};
-      if (c.scored) {
-        // JSON has no infinity: a candidate that cannot be scored (no face) has a null score.
-        const auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
-        cj["score"] = number(c.fit.score);
-        cj["chamfer"] = number(c.fit.chamfer);
-        cj["normal_agreement"] = c.fit.normal_agreement;
-        cj["open_edges"] = c.fit.open_edges;
-        cj["open_edges_inside"] = c.fit.open_edges_inside;
-      }
-      candidate_list.push_back(std::move(cj));
+      candidate_list.push_back({{"generated_tokens", c.generated_tokens}, {"stop_reason", c.stop_reason},
+                                {"attempts", c.attempts}, {"faces", c.faces}, {"fit", fit_json(c.fit)}});
     }
     list.push_back({{"id", p.id},
                     {"wave", p.wave},
@@ -462,6 +528,9 @@ nlohmann::json RunReport::to_json() const {
                     {"output_faces", p.output_faces},
                     {"stop_reason", p.stop_reason},
                     {"attempts", p.attempts},
+                    {"fit", fit_json(p.fit)},
+                    {"poor", p.poor},
+                    {"fell_back", p.fell_back},
                     {"displacement", {p.displacement[0], p.displacement[1], p.displacement[2]}},
                     {"merged_vertices", p.merged_vertices},
                     {"duplicate_faces", p.duplicate_faces},
@@ -488,6 +557,8 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   MM_ASSIGN_OR_RETURN(const std::unique_ptr<PatchGenerator> generator, open_generator(o, make_generator));
   report.generator = generator->description();
   report.candidates = o.candidates;
+  report.min_fit = o.min_fit.value_or(kDefaultMinFit);
+  report.input_closed = shape.closed;
   MM_ASSIGN_OR_RETURN(const int parallel_patches, patches_at_once(o, *generator));
   report.parallel_patches = parallel_patches;
   segment_options.patch_faces = o.patch_faces > 0 ? o.patch_faces : generator->patch_faces();
@@ -506,7 +577,9 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   // Waves in order, each in chunks of patches prepared, generated together and assembled in the
   // order's sequence. A patch sees only its parents' faces, all assembled in earlier waves, so
   // neither the chunk nor the number of patches decoding at once changes any result.
-  Assembler assembler(patch_frame::boundary_index_cell(shape.mesh, segment_options.patch_faces));
+  const double index_cell = patch_frame::boundary_index_cell(shape.mesh, segment_options.patch_faces);
+  Assembler assembler(index_cell);
+  std::vector<fallback::GeneratedPiece> pieces;  // with --fallback decimate
   const size_t chunk_size = 4 * size_t(parallel_patches);
   const auto full = [&] { return o.max_faces > 0 && assembler.n_faces() >= static_cast<size_t>(o.max_faces); };
   for (const std::vector<int32_t>& wave : plan.schedule.waves) {
@@ -545,11 +618,15 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
         const PatchInfo& patch = plan.patches[id];
         double seconds = results[i].empty() ? 0.0 : results[i][0].encode_seconds;
         for (const PatchResult& r : results[i]) seconds += r.decode_seconds;
-        GeneratedPatch generated = choose_candidate(results[i], decoded[i], prepared[i], o.seed, id);
+        GeneratedPatch generated = choose_candidate(results[i], decoded[i], prepared[i]);
         timer.step(report.generate_seconds);
         PatchReport& pr =
             report.patches.emplace_back(describe_patch(id, patch, prepared[i], generated, shape, plan.schedule, seconds));
+        pr.poor = !(pr.fit.fit >= report.min_fit);
+        report.poor_patches += pr.poor;
         MM_RETURN_IF_ERROR(assemble_generated(assembler, generated, prepared[i], patch, id, shape, o, pr));
+        if (o.fallback == Fallback::decimate)
+          pieces.push_back({id, std::move(generated.mesh), prepared[i].displacement, prepared[i].frame.to_local, pr.poor});
         for (const CandidateReport& c : pr.candidates) report.generated_tokens += c.generated_tokens;
         ++report.patches_generated;
         timer.step(report.assemble_seconds);
@@ -560,7 +637,20 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   }
   timer.end(RunStage::patches, report.assemble_seconds);
 
-  MM_ASSIGN_OR_RETURN(const Mesh out, finish_mesh(assembler, shape, o, report));
+  // Assembly dropped faces with a repeated corner and repeated faces.
+  Mesh assembled = assembler.mesh();
+  std::vector<int32_t> face_patch = assembler.face_patch();
+  // A run stopped at --max-faces is not closed: only its poor patches are replaced.
+  const bool closed = shape.closed && !report.stopped_at_max_faces;
+  if (o.fallback == Fallback::decimate && needs_fallback(assembled, report, closed)) {
+    fallback::FallbackAssembly replaced =
+        fallback::assemble_with_fallback(shape.mesh, plan.patches, pieces, index_cell, closed);
+    assembled = std::move(replaced.mesh);
+    face_patch = std::move(replaced.face_patch);
+    report.zipped_seams = replaced.zipped_seams;
+    count_output_faces(face_patch, replaced.fell_back, report);
+  }
+  MM_ASSIGN_OR_RETURN(const Mesh out, finish_mesh(std::move(assembled), face_patch, shape, o, report));
   timer.end(RunStage::finish, report.finish_seconds);
   if (interrupted()) return Status(ErrorCode::interrupted, "interrupted");
 

@@ -168,18 +168,55 @@ TEST(MeshmosaicCli, CandidatesAndParallelPatchesWithTheDemoModel) {
   const RunResult r = run("meshmosaic " + boat + " " + out + " --candidates 3 --parallel-patches 4 --max-patch-tokens 150 --report " +
                               dir.file("r.json"), dir, "MESHMOSAIC_MODEL=");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_GT(count(r.err, "candidates (score, tokens, stop):"), 0u) << r.err;
+  EXPECT_GT(count(r.err, "candidates (fit, tokens, stop):"), 0u) << r.err;
   EXPECT_NE(r.err.find("["), std::string::npos) << r.err;
   const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("r.json")));
   EXPECT_EQ(report["candidates"], 3);
   EXPECT_EQ(report["parallel_patches"], 4);
   for (const auto& patch : report["patches"]) {
     ASSERT_EQ(patch["candidates"].size(), 3u);
-    EXPECT_TRUE(patch["candidates"][0].contains("score"));
+    EXPECT_TRUE(patch["candidates"][0]["fit"].contains("score"));
   }
   for (const char* bad : {"--candidates 0", "--candidates 17", "--parallel-patches=-1", "--parallel-patches 65",
                           "--candidates 16 --parallel-patches 8", "--candidate-temperature -1"}) {
     const RunResult e = run("meshmosaic " + boat + " " + dir.file("bad.obj") + " " + bad, dir, "MESHMOSAIC_MODEL=");
+    EXPECT_EQ(e.exit_code, 1) << bad << ": " << e.err;
+    EXPECT_EQ(count(e.err, "meshmosaic: error: "), 1u) << bad << ": " << e.err;
+    EXPECT_FALSE(std::filesystem::exists(dir.file("bad.obj"))) << bad;
+  }
+}
+
+// The last line states the fit; a poor result gets one warning line, and with --require-fit exit
+// code 5 after the output is written (the oracle is poor at --min-fit 1: its grid moves vertices).
+TEST(MeshmosaicCli, FitIsStatedAndAPoorResultWarnsAndCanFail) {
+  TempDir dir;
+  const std::string spot = testing_util::data_path("spot.obj"), out = dir.file("out.obj");
+  const RunResult good = run("meshmosaic " + spot + " " + out + " --oracle --require-fit", dir);
+  ASSERT_EQ(good.exit_code, 0) << good.err;
+  EXPECT_NE(good.err.find(", fit 1.00 (good; F1 1.00"), std::string::npos) << good.err;
+  EXPECT_NE(good.err.find("0 of 5 patches poor, 0 fell back"), std::string::npos) << good.err;
+  EXPECT_EQ(count(good.err, "warning"), 0u) << good.err;
+  std::filesystem::remove(out);
+
+  const std::string poor = "meshmosaic " + spot + " " + out + " --oracle --min-fit 1 --report " + dir.file("r.json");
+  const RunResult warned = run(poor, dir);
+  ASSERT_EQ(warned.exit_code, 0) << warned.err;
+  EXPECT_EQ(count(warned.err, "meshmosaic: warning: the output fits the input poorly"), 1u) << warned.err;
+  EXPECT_NE(warned.err.find("5 of 5 patches poor, 5 kept as generated"), std::string::npos) << warned.err;
+  EXPECT_NE(warned.err.find("(poor; F1"), std::string::npos) << warned.err;
+  const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("r.json")));
+  EXPECT_EQ(report["poor_patches"], 5);
+  EXPECT_EQ(report["fit_words"], "poor");
+  EXPECT_EQ(report["patches"][0]["attempts"], 3);  // resampled within --retries (2)
+  std::filesystem::remove(out);
+
+  const RunResult failed = run(poor + " --require-fit --quiet", dir);
+  EXPECT_EQ(failed.exit_code, 5) << failed.err;
+  EXPECT_EQ(failed.err, "");
+  EXPECT_TRUE(std::filesystem::exists(out));
+
+  for (const char* bad : {"--fallback bogus", "--min-fit 1.5", "--min-fit=-0.1", "--min-fit nan"}) {
+    const RunResult e = run("meshmosaic " + spot + " " + dir.file("bad.obj") + " --oracle " + bad, dir);
     EXPECT_EQ(e.exit_code, 1) << bad << ": " << e.err;
     EXPECT_EQ(count(e.err, "meshmosaic: error: "), 1u) << bad << ": " << e.err;
     EXPECT_FALSE(std::filesystem::exists(dir.file("bad.obj"))) << bad;

@@ -18,7 +18,7 @@ SOURCE = os.environ.get("MESHMOSAIC_SOURCE_DIR", os.path.dirname(os.path.dirname
 SCRIPT = os.path.join(SOURCE, "examples", "run-dataset.sh")
 DATA = os.path.join(SOURCE, "tests", "data")
 COLUMNS = ["mesh", "status", "seconds", "ref_faces", "gen_faces", "hd", "cd_l1", "cd_l2_x1e3", "nc", "f1",
-           "ecd", "ef1", "watertight"]
+           "ecd", "ef1", "watertight", "fit", "poor_patches", "fallback_patches"]
 METRICS = ["hd", "cd_l1", "cd_l2_x1e3", "nc", "f1", "ecd", "ef1"]
 
 failures = []
@@ -119,6 +119,12 @@ def main():
         # The oracle round trip quantises the mesh: the numbers come from the generated file.
         check(float(rows["teapot.obj"]["hd"]) > 0 and float(rows["teapot.obj"]["f1"]) < 1, "teapot metrics %s" % rows["teapot.obj"])
         check(rows["teapot.obj"]["watertight"] == "0", "teapot is open")
+        # Fit and fallback come from meshmosaic's report, kept in reports/.
+        for name in ("boat.obj", "teapot.obj"):
+            check(0.8 < float(rows[name]["fit"]) <= 1, "%s fit %r" % (name, rows[name]["fit"]))
+            check(rows[name]["poor_patches"] == "0" and rows[name]["fallback_patches"] == "0", "%s fallback %s" % (name, rows[name]))
+            check(os.path.exists(os.path.join(out, "reports", name + ".json")), "%s report kept" % name)
+        check(rows["broken.obj"]["fit"] == "", "no fit for a failed conversion: %s" % rows["broken.obj"])
         check(rows["boat.obj"]["watertight"] == "1", "boat is closed")
         check(rows["broken.obj"]["status"] == "convert_failed", "broken: %s" % rows["broken.obj"])
         check(all(rows["broken.obj"][k] == "" for k in METRICS), "failure row has empty metrics")
@@ -138,6 +144,9 @@ def main():
         for key in METRICS:
             mean = sum(float(r[key]) for r in ok_rows) / len(ok_rows)
             check(abs(float(summary[key]) - mean) <= 1e-6 + 1e-6 * abs(mean), "summary %s %s vs %s" % (key, summary[key], mean))
+        mean_fit = sum(float(r["fit"]) for r in ok_rows) / len(ok_rows)
+        check(abs(float(summary["mean_fit"]) - mean_fit) <= 1e-4, "summary fit %s vs %s" % (summary["mean_fit"], mean_fit))
+        check(summary["fallback_patches"] == "0", "summary fallback %s" % summary)
         check(abs(float(summary["watertight_fraction"]) - 2.0 / 3.0) < 1e-3, "watertight fraction %s" % summary)
         with open(os.path.join(out, "summary.md")) as f:
             md = f.read()
@@ -163,6 +172,16 @@ def main():
         new = sorted(conversions(calls)[before:])
         check(new == sorted([os.path.join(in_dir, "broken.obj"), os.path.join(in_dir, "evalfail.obj")]),
               "retry-failed reruns failures only: %s" % new)
+
+        # --require-fit's poor result (the oracle at --min-fit 1) is a poor_fit row, still evaluated.
+        strict = os.path.join(root, "strict")
+        run(common + [in_dir, strict, "--", "--oracle", "--quiet", "--min-fit", "1", "--require-fit"])
+        rows = read_results(strict)
+        check(rows["teapot.obj"]["status"] == "poor_fit", "poor_fit row: %s" % rows["teapot.obj"])
+        check(rows["teapot.obj"]["f1"] != "" and int(rows["teapot.obj"]["poor_patches"]) > 0, "poor row evaluated: %s" % rows["teapot.obj"])
+        with open(os.path.join(strict, "summary.csv")) as f:
+            summary = dict(zip(*[line.rstrip("\n").split(",") for line in f]))
+        check(summary["ok"] == "0", "poor rows are not ok: %s" % summary)
 
         # Other protocol settings in the same OUT_DIR are refused; --summary-only needs no protocol.
         proc = run(["--bin-dir", bin_dir, "--samples", "999", in_dir, out, "--", "--oracle", "--quiet"], expect=1)

@@ -33,6 +33,20 @@ inline Mesh subdivide(const Mesh& in) {
   return out;
 }
 
+// An icosahedron subdivided `level` times, on the unit sphere.
+inline Mesh icosphere(int level) {
+  Mesh m;
+  const double g = (1 + std::sqrt(5.0)) / 2;
+  m.vertices = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g}, {0, 1, g},
+                {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
+  m.faces = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+             {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8},
+             {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
+  for (int l = 0; l < level; ++l) m = subdivide(m);
+  for (Vec3& v : m.vertices) v.normalize();
+  return m;
+}
+
 // The faces of an nu x nv torus grid whose vertex (i, j) is i·nv + j: each quad split along a
 // random diagonal, consistently wound, then shuffled.
 inline std::vector<Face> torus_grid_faces(int nu, int nv, Rng& rng) {

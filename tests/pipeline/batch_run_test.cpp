@@ -190,8 +190,8 @@ TEST(BatchRun, OutputDoesNotDependOnParallelPatches) {
   }
 }
 
-// Every candidate is listed and scored, the kept one has the lowest score (the first on ties),
-// and the first candidate of a patch without parents is what a run of one candidate generates.
+// Every candidate is listed and scored, the kept one fits best (the first on ties), the patch's
+// fit is its kept candidate's, and the first candidate of a patch without parents is what a run of one candidate generates.
 TEST(BatchRun, CandidatesAreScoredAndTheBestKept) {
   TempDir dir;
   const std::string model = tiny_model(dir);
@@ -209,17 +209,20 @@ TEST(BatchRun, CandidatesAreScoredAndTheBestKept) {
     ASSERT_EQ(p.candidates.size(), 3u);
     size_t best = 0;
     for (size_t c = 0; c < p.candidates.size(); ++c) {
-      EXPECT_TRUE(p.candidates[c].scored);
-      if (p.candidates[c].fit.score < p.candidates[best].fit.score) best = c;
+      EXPECT_GE(p.candidates[c].fit.fit, 0.0);
+      EXPECT_LE(p.candidates[c].fit.fit, 1.0);
+      if (better_fit(p.candidates[c].fit, p.candidates[best].fit)) best = c;
     }
     EXPECT_EQ(p.chosen, best) << "patch " << p.id;
+    EXPECT_EQ(p.fit.fit, p.candidates[best].fit.fit);
+    EXPECT_EQ(p.fit.score, p.candidates[best].fit.score);
     EXPECT_EQ(p.generated_tokens, p.candidates[p.chosen].generated_tokens);
     not_first += p.chosen != 0;
     // The same patch of the one-candidate run (both runs list the patches in the same sequence).
     const PatchReport& alone = one->patches[i];
     ASSERT_EQ(alone.id, p.id);
     ASSERT_EQ(alone.candidates.size(), 1u);
-    EXPECT_FALSE(alone.candidates[0].scored);
+    EXPECT_EQ(alone.fit.score, alone.candidates[0].fit.score);
     if (p.parents.empty()) {
       EXPECT_EQ(p.candidates[0].generated_tokens, alone.generated_tokens) << "patch " << p.id;
       EXPECT_EQ(p.candidates[0].stop_reason, alone.stop_reason);

@@ -1,5 +1,5 @@
 // score_patch_fit: a mesh against itself, against its quantized, shifted, holed and halved copies,
-// the border rule on a hand-made square, the infinite cases and thread-count independence.
+// the fit figure, the border rule on a hand-made square, the infinite cases and thread-count independence.
 #include "meshmosaic/pipeline/fit.h"
 
 #include <gtest/gtest.h>
@@ -142,6 +142,55 @@ TEST(Fit, QuantizedBeatsShiftedAndHoled) {
   EXPECT_DOUBLE_EQ(hole.score, hole.chamfer + 0.002 * double(rim));
 }
 
+// The fit figure: 1 for the mesh itself, near 1 on the grid (its faces tilt from the jittered
+// sphere's, and their samples are others), F1 times the share of face sides that are not holes,
+// and far down for a shift of 4 match distances.
+TEST(Fit, FitIsTheF1LessTheHoles) {
+  const Mesh patch = sphere_in_frame().half;
+  const PatchFit self = score_patch_fit(patch, patch);
+  EXPECT_EQ(self.fit, 1.0);
+  EXPECT_EQ(self.f1, 1.0);
+  const PatchFit grid = score_patch_fit(regenerated(patch), patch);
+  EXPECT_GT(grid.fit, 0.9);
+  EXPECT_EQ(grid.fit, grid.f1);  // no hole
+  const PatchFit shifted = score_patch_fit(translated(patch, Vec3(0.2, 0, 0)), patch);
+  EXPECT_LT(shifted.fit, 0.5);
+  EXPECT_LT(shifted.precision, 0.5);
+  EXPECT_LT(shifted.recall, 0.5);
+  const Mesh hole_mesh = holed(patch);
+  const PatchFit hole = score_patch_fit(hole_mesh, patch);
+  EXPECT_LT(hole.recall, grid.recall);  // the hole's area is missing
+  EXPECT_DOUBLE_EQ(hole.fit, hole.f1 * (1 - double(hole.open_edges_inside) / double(3 * hole_mesh.faces.size())));
+  EXPECT_LT(hole.fit, grid.fit);
+  // A soup (every face on its own) is nearly all holes, wherever its faces lie.
+  Mesh soup;
+  for (const Face& f : patch.faces) {
+    const int32_t base = int32_t(soup.vertices.size());
+    for (int c = 0; c < 3; ++c) soup.vertices.push_back(patch.vertices[f[c]]);
+    soup.faces.push_back({base, base + 1, base + 2});
+  }
+  EXPECT_LT(score_patch_fit(soup, patch).fit, 0.1);
+  EXPECT_TRUE(better_fit(grid, hole));
+  EXPECT_FALSE(better_fit(hole, grid));
+}
+
+// Matching asks for an agreeing normal: flipped ones agree (orientation is not judged; the flipped
+// square's samples are others, and a few near the corners miss), normals across do not.
+TEST(Fit, MatchingNeedsTheNormalsToAgreeUpToSign) {
+  Mesh square;
+  square.vertices = {Vec3(-0.9, -0.9, 0), Vec3(0.9, -0.9, 0), Vec3(0.9, 0.9, 0), Vec3(-0.9, 0.9, 0)};
+  square.faces = {{0, 1, 2}, {0, 2, 3}};
+  Mesh flipped = square;
+  for (Face& f : flipped.faces) std::swap(f[1], f[2]);
+  EXPECT_GT(score_patch_fit(flipped, square).fit, 0.99);
+  // A thin upright strip on the square's diagonal: within the distance, its normal across.
+  Mesh wall;
+  wall.vertices = {Vec3(-0.9, -0.9, 0), Vec3(0.9, 0.9, 0), Vec3(0.9, 0.9, 0.01), Vec3(-0.9, -0.9, 0.01)};
+  wall.faces = {{0, 1, 2}, {0, 2, 3}};
+  const PatchFit across = score_patch_fit(wall, square);
+  EXPECT_EQ(across.precision, 0.0);
+}
+
 TEST(Fit, MissingHalfScoresWorse) {
   const Mesh patch = sphere_in_frame().half;
   const PatchFit full = score_patch_fit(regenerated(patch), patch);
@@ -203,6 +252,7 @@ TEST(Fit, NothingToSampleIsInfinite) {
   EXPECT_EQ(empty.score, infinity);
   EXPECT_EQ(empty.chamfer, infinity);
   EXPECT_EQ(empty.normal_agreement, 0.0);
+  EXPECT_EQ(empty.fit, 0.0);
   EXPECT_EQ(empty.open_edges, 0u);
 
   // Collinear corners: a face, no area; its edges still count.
@@ -237,6 +287,7 @@ TEST(Fit, SameAtOneAndTwoThreads) {
   EXPECT_EQ(bits(one.patch_to_candidate), bits(two.patch_to_candidate));
   EXPECT_EQ(bits(one.normal_agreement), bits(two.normal_agreement));
   EXPECT_EQ(bits(one.score), bits(two.score));
+  EXPECT_EQ(bits(one.fit), bits(two.fit));
   EXPECT_EQ(one.open_edges, two.open_edges);
   EXPECT_EQ(one.open_edges_inside, two.open_edges_inside);
   EXPECT_GT(one.open_edges_inside, 0u);

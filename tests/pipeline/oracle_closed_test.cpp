@@ -21,20 +21,6 @@ namespace {
 
 using test_shapes::subdivide;
 
-// An icosahedron subdivided `level` times, on the unit sphere.
-Mesh sphere(int level) {
-  Mesh m;
-  const double g = (1 + std::sqrt(5.0)) / 2;
-  m.vertices = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g}, {0, 1, g},
-                {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
-  m.faces = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
-             {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8},
-             {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
-  for (int l = 0; l < level; ++l) m = subdivide(m);
-  for (Vec3& v : m.vertices) v.normalize();
-  return m;
-}
-
 double shortest_edge(const Mesh& m) {
   double shortest = 1e300;
   for (const Face& f : m.faces)
@@ -125,7 +111,7 @@ TEST(OracleClosed, ClosedInputsComeBackClosedWithEveryFace) {
   auto boat = read_mesh(testing_util::data_path("boat.obj"));
   auto bunny = read_mesh(testing_util::data_path("bunny.obj"));
   ASSERT_TRUE(boat.ok() && bunny.ok());
-  const Mesh ball = sphere(3);
+  const Mesh ball = test_shapes::icosphere(3);
   const Mesh ring = test_shapes::torus(40, 20, 3);
   // Axis-parallel edges (the boat's) give slivers that flatten exactly on the grid.
   const std::vector<Shape> shapes = {

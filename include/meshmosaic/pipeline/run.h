@@ -27,6 +27,18 @@ inline constexpr int kMaxCandidates = 16;
 inline constexpr int kMaxParallelPatches = 64;
 inline constexpr int kDefaultParallelPatches = 8;
 
+// Fit (PatchFit::fit, in [0, 1]) below which a patch or the mesh is poor unless --min-fit says
+// otherwise, and from which the mesh is called good (docs/pipeline.md: how they were chosen).
+inline constexpr double kDefaultMinFit = 0.5;
+inline constexpr double kGoodFit = 0.8;
+// The exit code of `meshmosaic --require-fit` when the mesh is poor (the output is written).
+inline constexpr int kExitPoorFit = 5;
+
+// What replaces a patch that stays poor: nothing (it is kept as generated), or its input faces
+// decimated with its border locked (docs/pipeline.md, "Fit and fallback").
+enum class Fallback { none, decimate };
+Result<Fallback> parse_fallback(const std::string& text);
+
 struct PatchReport;
 struct RunReport;
 
@@ -69,6 +81,10 @@ struct RunOptions {
   // fewer when the candidates or the memory available call for it.
   int parallel_patches = 0;
   int64_t memory_limit_bytes = 0; // the batch's up-front check; 0: the memory available now
+  // A patch below this fit is resampled while --retries allows (every candidate on its own) and
+  // then counts as poor; unset: no resampling for fit, poor below kDefaultMinFit.
+  std::optional<double> min_fit;
+  Fallback fallback = Fallback::none;
   int threads = 0;                // 0: OpenMP default (all cores)
   DType kv_dtype = DType::f32;    // KV caches of the model: f32 | f16
   std::string report_path;        // JSON report, written atomically
@@ -78,13 +94,12 @@ struct RunOptions {
   ProgressCallback progress;      // called after every stage and patch; the library prints nothing
 };
 
-// One candidate of a patch (every candidate is scored when there are several).
+// One candidate of a patch.
 struct CandidateReport {
   size_t generated_tokens = 0;
   std::string stop_reason;
   int attempts = 0;
   size_t faces = 0;  // decoded
-  bool scored = false;
   PatchFit fit;      // against the patch's input faces, local frame
 };
 
@@ -98,9 +113,12 @@ struct PatchReport {
   size_t boundary_faces = 0;
   int prompt_tokens = 0;
   size_t generated_tokens = 0;
-  size_t output_faces = 0;
+  size_t output_faces = 0;        // in the output (after a fallback: of the decimated input faces)
   std::string stop_reason;
   int attempts = 0;
+  PatchFit fit;                   // of the chosen candidate
+  bool poor = false;              // fit.fit below the run's min_fit
+  bool fell_back = false;         // replaced by its decimated input faces
   double displacement[3] = {0, 0, 0};
   size_t merged_vertices = 0, duplicate_faces = 0, split_faces = 0;
   double seconds = 0;
@@ -118,6 +136,16 @@ struct RunReport {
   bool stopped_at_max_faces = false;
   size_t boundary_edges = 0, non_manifold_edges = 0;
   size_t generated_tokens = 0;
+  // The output against the input in the shape frame (docs/pipeline.md, "Fit and fallback").
+  PatchFit fit;
+  double min_fit = kDefaultMinFit;
+  bool input_closed = false;
+  size_t poor_patches = 0;      // as generated
+  size_t fallback_patches = 0;  // replaced by their decimated input faces
+  size_t zipped_seams = 0;      // seam loops closed by a strip between a fallback and its neighbours
+  // Poor: the mesh's fit below min_fit, or a poor patch kept as it was generated.
+  bool poor() const;
+  const char* fit_words() const;  // good (fit >= kGoodFit), fair, or poor
   // Seconds per stage: they sum to total_seconds but for the progress callbacks' own time.
   // prepare: boundary, local frame, point clouds; finish: clean-up, orientation, edge counts.
   double load_seconds = 0, segment_seconds = 0, order_seconds = 0, prepare_seconds = 0, generate_seconds = 0,
