@@ -147,7 +147,8 @@ struct RunReport {
   bool poor() const;
   const char* fit_words() const;  // good (fit >= kGoodFit), fair, or poor
   // Seconds per stage: they sum to total_seconds but for the progress callbacks' own time.
-  // prepare: boundary, local frame, point clouds; finish: clean-up, orientation, edge counts.
+  // prepare: boundary, local frame, point clouds; generate: also decoding and scoring every
+  // candidate; finish: the fallback pass, orientation, the mesh's fit, edge counts.
   double load_seconds = 0, segment_seconds = 0, order_seconds = 0, prepare_seconds = 0, generate_seconds = 0,
          assemble_seconds = 0, finish_seconds = 0, write_seconds = 0, total_seconds = 0;
   nlohmann::json to_json() const;
