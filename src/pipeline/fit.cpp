@@ -88,18 +88,22 @@ double abs_dot_sum(const std::vector<Vec3>& query_normals, const std::vector<Vec
 }
 
 // How many query samples have a target sample within match_distance whose normal agrees (up to
-// sign) with theirs: near a crease the nearest sample may lie across it, another one not.
+// sign) with theirs: near a crease the nearest sample may lie across it, another one not. The
+// nearest (`pass`) answers most queries; the ball is searched only when it does not.
 size_t count_matched(const SurfaceSamples& query, const PointTree& target, const std::vector<Vec3>& target_normals,
-                     const FitOptions& options) {
+                     const NearestPass& pass, const FitOptions& options) {
   const double radius_squared = options.match_distance * options.match_distance;
+  const auto agrees = [&](const Vec3& normal, int32_t k) {
+    return std::abs(normal.dot(target_normals[static_cast<size_t>(k)])) >= options.match_min_dot;
+  };
   std::vector<uint8_t> matched(query.points.size(), 0);  // (n_query)
   const int64_t n = static_cast<int64_t>(query.points.size());
 #pragma omp parallel for schedule(dynamic, 256)
   for (int64_t i = 0; i < n; ++i) {
-    const Vec3& normal = query.normals[static_cast<size_t>(i)];
-    matched[static_cast<size_t>(i)] = target.any_within(query.points[static_cast<size_t>(i)], radius_squared, [&](int32_t k) {
-      return std::abs(normal.dot(target_normals[static_cast<size_t>(k)])) >= options.match_min_dot;
-    });
+    const size_t q = static_cast<size_t>(i);
+    const Vec3& normal = query.normals[q];
+    matched[q] = (pass.distance[q] <= options.match_distance && agrees(normal, pass.index[q])) ||
+                 target.any_within(query.points[q], radius_squared, [&](int32_t k) { return agrees(normal, k); });
   }
   size_t count = 0;
   for (uint8_t m : matched) count += m;
@@ -139,8 +143,8 @@ PatchFit score_patch_fit(const Mesh& candidate, const Mesh& patch, const FitOpti
                                            double(2 * n));
   // No inside edge adds nothing, whatever the penalty (0 x infinity would be NaN).
   fit.score = fit.chamfer + (fit.open_edges_inside ? options.open_edge_penalty * double(fit.open_edges_inside) : 0.0);
-  fit.precision = double(count_matched(c, patch_tree, p.normals, options)) / double(n);
-  fit.recall = double(count_matched(p, candidate_tree, c.normals, options)) / double(n);
+  fit.precision = double(count_matched(c, patch_tree, p.normals, candidate_to_patch, options)) / double(n);
+  fit.recall = double(count_matched(p, candidate_tree, c.normals, patch_to_candidate, options)) / double(n);
   const double sum = fit.precision + fit.recall;
   fit.f1 = sum > 0 ? 2 * fit.precision * fit.recall / sum : 0.0;
   const double hole_share = std::min(1.0, double(fit.open_edges_inside) / double(3 * candidate.faces.size()));
