@@ -58,10 +58,8 @@ inline std::string fit_summary(const RunReport& r) {
 // One warning line when the result is poor (nothing otherwise).
 inline void print_poor_fit_warning(const std::string& tool, const RunReport& r) {
   if (!r.poor()) return;
-  size_t kept = 0;
-  for (const PatchReport& p : r.patches) kept += p.poor && !p.fell_back;
   std::fprintf(stderr, "%s: warning: the output fits the input poorly (fit %.2f, below %.2f: %zu of %zu patches poor, %zu kept as generated); try --candidates, --min-fit or --fallback decimate\n",
-               tool.c_str(), r.fit.fit, r.min_fit, r.poor_patches, r.patches_generated, kept);
+               tool.c_str(), r.fit.fit, r.min_fit, r.poor_patches, r.patches_generated, r.poor_patches_kept());
 }
 
 // The line after a run that stopped early at --max-faces (nothing otherwise).

@@ -1,34 +1,36 @@
 #include "meshmosaic/mesh/seams.h"
 
 #include <algorithm>
-#include <map>
 #include <utility>
+
+#include "meshmosaic/mesh/preprocess.h"
 
 namespace mm {
 
 std::vector<std::vector<int32_t>> boundary_loops(const Mesh& mesh) {
-  // Undirected edge -> its face count and one direction it is run in.
-  std::map<std::pair<int32_t, int32_t>, std::pair<int, std::pair<int32_t, int32_t>>> edges;
+  // The border edges (open_edges: ascending), each with the direction its one face runs it.
+  const std::vector<std::pair<int32_t, int32_t>> open = open_edges(mesh);
+  std::vector<std::pair<int32_t, int32_t>> border(open.size());  // (n_open) directed
   for (const Face& f : mesh.faces)
     for (int c = 0; c < 3; ++c) {
       const int32_t from = f[c], to = f[(c + 1) % 3];
-      auto& entry = edges[{std::min(from, to), std::max(from, to)}];
-      ++entry.first;
-      entry.second = {from, to};
+      const auto key = std::make_pair(std::min(from, to), std::max(from, to));
+      const auto it = std::lower_bound(open.begin(), open.end(), key);
+      if (it != open.end() && *it == key) border[size_t(it - open.begin())] = {from, to};
     }
-  std::multimap<int32_t, std::pair<int32_t, bool>> outgoing;  // from -> (to, used)
-  std::vector<std::pair<int32_t, int32_t>> border;             // directed, in edge order
-  for (const auto& [key, entry] : edges)
-    if (entry.first == 1) {
-      border.push_back(entry.second);
-      outgoing.insert({entry.second.first, {entry.second.second, false}});
-    }
-  const auto take = [&outgoing](int32_t from, int32_t to) {
-    for (auto [it, end] = outgoing.equal_range(from); it != end; ++it)
-      if (!it->second.second && (to < 0 || it->second.first == to)) {
-        it->second.second = true;
-        return it->second.first;
+  // Border edges by their first vertex, each used once.
+  std::vector<std::pair<int32_t, int32_t>> outgoing = border;
+  std::sort(outgoing.begin(), outgoing.end());
+  std::vector<uint8_t> used(outgoing.size(), 0);
+  const auto take = [&](int32_t from, int32_t to) {
+    for (auto it = std::lower_bound(outgoing.begin(), outgoing.end(), std::make_pair(from, int32_t(-1)));
+         it != outgoing.end() && it->first == from; ++it) {
+      const size_t k = size_t(it - outgoing.begin());
+      if (!used[k] && (to < 0 || it->second == to)) {
+        used[k] = 1;
+        return it->second;
       }
+    }
     return int32_t(-1);
   };
   std::vector<std::vector<int32_t>> loops;

@@ -339,7 +339,7 @@ bool needs_fallback(const Mesh& assembled, const RunReport& report, bool input_c
 
 // The patches that fell back and every patch's faces in the output after the fallback pass
 // (`fell_back` in the order of report.patches).
-void count_output_faces(const std::vector<int32_t>& face_patch, const std::vector<uint8_t>& fell_back, RunReport& report) {
+void record_fallback(const std::vector<int32_t>& face_patch, const std::vector<uint8_t>& fell_back, RunReport& report) {
   std::vector<size_t> faces(report.patches_total, 0);
   for (int32_t p : face_patch)
     if (p >= 0) ++faces[size_t(p)];
@@ -475,12 +475,13 @@ Result<Fallback> parse_fallback(const std::string& text) {
   return usage_error("--fallback must be none or decimate, not '" + printable(text) + "'");
 }
 
-bool RunReport::poor() const {
-  if (fit.fit < min_fit) return true;
-  for (const PatchReport& p : patches)
-    if (p.poor && !p.fell_back) return true;
-  return false;
+size_t RunReport::poor_patches_kept() const {
+  size_t kept = 0;
+  for (const PatchReport& p : patches) kept += p.poor && !p.fell_back;
+  return kept;
 }
+
+bool RunReport::poor() const { return fit.fit < min_fit || poor_patches_kept() > 0; }
 
 const char* RunReport::fit_words() const {
   if (poor()) return "poor";
@@ -648,7 +649,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
     assembled = std::move(replaced.mesh);
     face_patch = std::move(replaced.face_patch);
     report.zipped_seams = replaced.zipped_seams;
-    count_output_faces(face_patch, replaced.fell_back, report);
+    record_fallback(face_patch, replaced.fell_back, report);
   }
   MM_ASSIGN_OR_RETURN(const Mesh out, finish_mesh(std::move(assembled), face_patch, shape, o, report));
   timer.end(RunStage::finish, report.finish_seconds);

@@ -143,6 +143,7 @@ struct RunReport {
   size_t poor_patches = 0;      // as generated
   size_t fallback_patches = 0;  // replaced by their decimated input faces
   size_t zipped_seams = 0;      // seam loops closed by a strip between a fallback and its neighbours
+  size_t poor_patches_kept() const;  // poor and not fallen back
   // Poor: the mesh's fit below min_fit, or a poor patch kept as it was generated.
   bool poor() const;
   const char* fit_words() const;  // good (fit >= kGoodFit), fair, or poor
