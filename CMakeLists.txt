@@ -35,6 +35,7 @@ target_compile_definitions(meshmosaic_core PUBLIC
   MESHMOSAIC_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(meshmosaic_core PUBLIC
   Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX nanoflann::nanoflann mm_openmesh mm_draco)
+target_include_directories(meshmosaic_core SYSTEM PRIVATE ${TINYGLTF_INCLUDE_DIR})
 mm_target_options(meshmosaic_core)
 
 # ---- apps: apps/meshmosaic -> meshmosaic, apps/<name> -> meshmosaic-<name> ----------------------

@@ -34,6 +34,9 @@ else()
   target_link_libraries(mm_draco INTERFACE ${DRACO_LIBRARY})
 endif()
 
+# tinygltf (libtinygltf-dev): its header only; src/mesh/gltf_library.h says why.
+find_path(TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)
+
 if(MESHMOSAIC_TESTS)
   find_package(GTest REQUIRED)
 endif()

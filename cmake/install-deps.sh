@@ -5,6 +5,7 @@ set -euo pipefail
 packages=(
   build-essential cmake make pkg-config
   libopenmesh-dev libeigen3-dev nlohmann-json3-dev libcli11-dev libdraco-dev libnanoflann-dev
+  libtinygltf-dev
   libgtest-dev libgmock-dev
   # Sanitizer and fuzz build (fuzz preset): clang, its libFuzzer/sanitizer runtimes, its OpenMP.
   clang-14 libclang-rt-14-dev libomp-14-dev
@@ -19,16 +20,21 @@ for p in "${packages[@]}"; do
   fi
 done
 
-if [ ${#missing[@]} -eq 0 ]; then
-  exit 0
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "install-deps: installing ${missing[*]}" >&2
+  if [ "$(id -u)" -ne 0 ]; then
+    SUDO=sudo
+  else
+    SUDO=
+  fi
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -q
+  $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
-echo "install-deps: installing ${missing[*]}" >&2
-if [ "$(id -u)" -ne 0 ]; then
-  SUDO=sudo
-else
-  SUDO=
+# Where node is, the Khronos glTF validator the glTF tests run (tests/node, pinned by its lock file).
+root="$(cd "$(dirname "$0")/.." && pwd)"
+if command -v npm > /dev/null && [ ! -d "$root/tests/node/node_modules/gltf-validator" ]; then
+  echo "install-deps: installing the glTF validator from npm into tests/node" >&2
+  npm ci --prefix "$root/tests/node" --no-audit --no-fund --loglevel=error
 fi
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -q
-$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"

@@ -16,7 +16,7 @@ usage() {
   cat <<'EOF'
 Usage: run-dataset.sh [options] IN_DIR OUT_DIR [-- MESHMOSAIC_OPTIONS...]
 
-Converts every mesh (.obj .ply .off .stl .drc, searched recursively) of IN_DIR with meshmosaic,
+Converts every mesh (every format `meshmosaic --formats` lists, searched recursively) of IN_DIR with meshmosaic,
 evaluates each output against its input with meshmosaic-eval, and writes into OUT_DIR:
   results.csv   one row per mesh: mesh,status,seconds,ref_faces,gen_faces,hd,cd_l1,cd_l2_x1e3,
                 nc,f1,ecd,ef1,watertight,fit,poor_patches,fallback_patches (meshmosaic's report)
@@ -224,14 +224,18 @@ find_bin() {  # NAME -> path on stdout
   die_input "$name: not found (use --bin-dir, PATH or build/release)"
 }
 
+convert_bin="$(find_bin meshmosaic)" || exit $?
+
 # ---- the mesh list: sorted, so every shard sees the same order ---------------------------------------
+# What meshmosaic reads comes from meshmosaic itself (`--formats`, its one list of formats).
+extensions="$("$convert_bin" --formats | cut -d' ' -f1 | tr '\n' ' ')"
+names=()
+for e in $extensions; do names+=(${names[@]:+-o} -iname "*$e"); done
 meshes=()
 while IFS= read -r -d '' rel; do
   meshes+=("$rel")
-done < <(find "$in_dir" -path "$out_dir" -prune -o -type f \
-           \( -iname '*.obj' -o -iname '*.ply' -o -iname '*.off' -o -iname '*.stl' -o -iname '*.drc' \) \
-           -printf '%P\0' | sort -z)
-[[ ${#meshes[@]} -gt 0 ]] || die_input "$in_dir: no meshes (.obj .ply .off .stl .drc) found"
+done < <(find "$in_dir" -path "$out_dir" -prune -o -type f \( "${names[@]}" \) -printf '%P\0' | sort -z)
+[[ ${#meshes[@]} -gt 0 ]] || die_input "$in_dir: no meshes (${extensions% }) found"
 declare -A stems=()
 for rel in "${meshes[@]}"; do
   stem="${rel%.*}"
@@ -315,7 +319,6 @@ if [[ $summary_only -eq 1 ]]; then
   exit 0
 fi
 
-convert_bin="$(find_bin meshmosaic)" || exit $?
 eval_bin="$(find_bin meshmosaic-eval)" || exit $?
 
 # The protocol is fixed per OUT_DIR: rows made with other settings must not be averaged together.

@@ -4,11 +4,13 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cstdio>
 #include <optional>
 #include <string>
 #include <string_view>
 
 #include "meshmosaic/core/cli.h"
+#include "meshmosaic/mesh/io.h"
 
 namespace mm {
 
@@ -23,10 +25,25 @@ inline std::optional<int> parse_command_line(CLI::App& app, int argc, char** arg
     return app.exit(e);
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
+  } catch (const CLI::Success&) {
+    return 0;
   } catch (const CLI::ParseError& e) {
     return report_error(tool, usage_error(std::string(e.what()) + " (see --help)"));
   }
   return std::nullopt;
+}
+
+// --formats: prints the mesh formats, one "EXTENSION  NAME" line each, and exits 0.
+inline void add_formats_flag(CLI::App& app) {
+  app.add_flag_callback(
+      "--formats",
+      [] {
+        for (const MeshFormatInfo& f : mesh_formats())
+          std::printf("%.*s  %.*s\n", static_cast<int>(f.extension.size()), f.extension.data(),
+                      static_cast<int>(f.name.size()), f.name.data());
+        throw CLI::Success();
+      },
+      "list the mesh formats read and written, and exit");
 }
 
 // "x" / "y" / "z" -> 0 / 1 / 2, for --up.

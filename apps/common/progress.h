@@ -26,6 +26,8 @@ inline std::string candidate_scores(const PatchReport& patch) {
 
 inline ProgressCallback stderr_progress(std::string tool, bool terminal) {
   return [tool = std::move(tool), terminal](const RunProgress& p) {
+    if (p.stage == RunStage::load)
+      for (const std::string& note : p.report->input_notes) std::fprintf(stderr, "%s: note: %s\n", tool.c_str(), note.c_str());
     if (p.patch == nullptr) return;
     const RunReport& r = *p.report;
     const PatchReport& patch = *p.patch;

@@ -9,6 +9,7 @@
 
 #include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
+#include "meshmosaic/mesh/io.h"
 #include "meshmosaic/eval/evaluate.h"
 
 namespace {
@@ -24,7 +25,7 @@ int main(int argc, char** argv) {
   uint64_t seed = 0;
   int threads = 0;
   bool independent = false, as_json = false, as_csv = false;
-  app.add_option("REF", ref_path, "reference mesh (OBJ, PLY, OFF, STL, DRC)")->required();
+  app.add_option("REF", ref_path, "reference mesh (" + mm::mesh_extensions() + ")")->required();
   app.add_option("GEN", gen_path, "generated mesh")->required();
   app.add_option("--samples", samples, "surface samples per mesh (default 100000)");
   app.add_option("--seed", seed, "sampling seed (default 0)");
@@ -36,6 +37,7 @@ int main(int argc, char** argv) {
   auto* json_flag = app.add_flag("--json", as_json, "print JSON instead of a table");
   app.add_flag("--csv", as_csv, "print a CSV header line and a value line")->excludes(json_flag);
   app.set_version_flag("--version", std::string(kTool) + " " + mm::version_string());
+  mm::add_formats_flag(app);
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
 
   mm::EvalOptions options;

@@ -9,6 +9,7 @@
 #include "../common/parse.h"
 #include "../common/progress.h"
 #include "meshmosaic/core/cli.h"
+#include "meshmosaic/mesh/io.h"
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/pipeline/default_model.h"
 #include "meshmosaic/pipeline/model_generator.h"
@@ -27,8 +28,8 @@ int main(int argc, char** argv) {
   mm::RunOptions o;
   std::string up = "y";
   CLI::App app{"meshmosaic: turn a reference shape into an artist mesh (MeshMosaic, local-to-global)"};
-  app.add_option("input", o.input_path, "input mesh (.obj .ply .off .stl .drc)")->required();
-  app.add_option("output", o.output_path, "output mesh, format from the extension")->required();
+  app.add_option("input", o.input_path, "input mesh (" + mm::mesh_extensions() + ")")->required();
+  app.add_option("output", o.output_path, "output mesh (" + mm::mesh_extensions() + ")")->required();
   app.add_option("--model", o.model_path, "model file (.mmw); default: $MESHMOSAIC_MODEL, else the built-in demo model");
   app.add_flag("--oracle", o.oracle, "self-test: each patch's tokens come from the tokenizer, not the network");
   app.add_option("--segment", o.segment,
@@ -77,10 +78,11 @@ int main(int argc, char** argv) {
   app.add_option("--kv-type", kv_type, "KV cache dtype: f32 | f16 (half the cache bytes read per token)")->capture_default_str();
   app.add_option("--report", o.report_path, "write a JSON report here");
   app.add_option("--dump-patches", o.dump_dir, "write each input and generated patch and the labels here");
-  app.add_flag("--color-patches", o.color_patches, "colour faces by patch (PLY output)");
+  app.add_flag("--color-patches", o.color_patches, "colour faces by patch (PLY, and glTF as COLOR_0)");
   bool quiet = false;
   app.add_flag("--quiet,-q", quiet, "print nothing but errors");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
+  mm::add_formats_flag(app);
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, tool)) return *exit_code;
   const mm::Result<int> up_axis = mm::parse_up_axis(up);
   if (!up_axis.ok()) return mm::report_error(tool, up_axis.status());

@@ -9,6 +9,7 @@
 
 #include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
+#include "meshmosaic/mesh/io.h"
 #include "meshmosaic/tokenizer/tool.h"
 
 int main(int argc, char** argv) {
@@ -16,7 +17,7 @@ int main(int argc, char** argv) {
   mm::TokenizeToolOptions options;
   std::vector<std::string> decode;
   CLI::App app{"meshmosaic-tokenize: DeepMesh tokens of a mesh (bit-exact with DeepMesh's serializer), and back"};
-  app.add_option("input", options.input, "mesh to tokenize (.obj .ply .off .stl .drc)");
+  app.add_option("input", options.input, "mesh to tokenize (" + mm::mesh_extensions() + ")");
   app.add_option("--out", options.out, "write the token ids to FILE instead of stdout");
   app.add_flag("--no-preprocess", options.no_preprocess,
                "coordinates are already in [-1, 1]: quantize only, keep vertex and face order");
@@ -28,6 +29,7 @@ int main(int argc, char** argv) {
                "with --decode: write the triangle soup (no merge, no duplicate removal, no orientation fix)");
   app.add_flag("--stats", options.stats, "print JSON statistics instead of the token ids");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
+  mm::add_formats_flag(app);
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, tool)) return *exit_code;
   if (decode.size() == 2) {
     options.decode_tokens = decode[0];

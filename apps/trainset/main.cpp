@@ -8,6 +8,7 @@
 
 #include "../common/parse.h"
 #include "meshmosaic/core/cli.h"
+#include "meshmosaic/mesh/io.h"
 #include "meshmosaic/pipeline/training.h"
 
 int main(int argc, char** argv) {
@@ -18,7 +19,7 @@ int main(int argc, char** argv) {
   bool quiet = false;
   CLI::App app{"meshmosaic-trainset: per-patch training samples (segmentation, BFS order, boundary "
                "tokens, target tokens, point clouds), tokenized and packed as inference does"};
-  app.add_option("inputs", o.inputs, "input meshes (.obj .ply .off .stl .drc)")->required();
+  app.add_option("inputs", o.inputs, "input meshes (" + mm::mesh_extensions() + ")")->required();
   app.add_option("--out", o.out, "training file to write (.bin)")->required();
   app.add_option("--draws", o.draws, "segmentations per input (each with its own seed)")->capture_default_str();
   app.add_option("--segment", segment, "random (the recipe), or auto | components | none: as inference cuts")
@@ -41,6 +42,7 @@ int main(int argc, char** argv) {
                "global cloud in the local frame (models with global_frame: patch)");
   app.add_flag("--quiet,-q", quiet, "print nothing but errors");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
+  mm::add_formats_flag(app);
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, tool)) return *exit_code;
   const mm::Result<int> up_axis = mm::parse_up_axis(up);
   if (!up_axis.ok()) return mm::report_error(tool, up_axis.status());

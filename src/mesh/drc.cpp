@@ -107,6 +107,11 @@ Status decode(const std::string& path, draco::DecoderBuffer& buffer, uint64_t bu
 }  // namespace
 
 Status read_drc(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options) {
+  return decode_draco(path, data, -1, mesh, options);
+}
+
+Status decode_draco(const std::string& path, std::string_view data, int position_id, Mesh& mesh,
+                    const ReadOptions& options) {
   draco::DecoderBuffer buffer;
   buffer.Init(data.data(), data.size());
   draco::DecoderBuffer header_buffer = buffer;
@@ -124,7 +129,9 @@ Status read_drc(const std::string& path, std::string_view data, Mesh& mesh, cons
   } else {
     return input_error(path + ": Draco file uses unknown encoding method " + std::to_string(header.encoder_method));
   }
-  const draco::PointAttribute* position = dm.GetNamedAttribute(draco::GeometryAttribute::POSITION);
+  const draco::PointAttribute* position = position_id < 0
+                                              ? dm.GetNamedAttribute(draco::GeometryAttribute::POSITION)
+                                              : dm.GetAttributeByUniqueId(static_cast<uint32_t>(position_id));
   if (!position || position->num_components() < 3) return input_error(path + ": Draco mesh has no 3D positions");
   // ConvertValue reads the stored type as is: a bool attribute would be loaded as bool.
   if (!is_numeric(position->data_type())) return input_error(path + ": Draco position attribute is not numeric");

@@ -15,16 +15,33 @@ namespace mm {
 
 namespace fs = std::filesystem;
 
+namespace {
+constexpr MeshFormatInfo kFormats[] = {
+    {MeshFormat::obj, ".obj", "Wavefront OBJ"},
+    {MeshFormat::ply, ".ply", "Stanford PLY (ascii or binary)"},
+    {MeshFormat::off, ".off", "Object File Format"},
+    {MeshFormat::stl, ".stl", "STL (ascii or binary)"},
+    {MeshFormat::drc, ".drc", "Draco"},
+    {MeshFormat::gltf, ".gltf", "glTF 2.0 (JSON, external or embedded buffers)"},
+    {MeshFormat::glb, ".glb", "glTF 2.0 binary"},
+};
+}  // namespace
+
+std::span<const MeshFormatInfo> mesh_formats() { return kFormats; }
+
+std::string mesh_extensions() {
+  std::string out;
+  for (const MeshFormatInfo& f : kFormats) (out += out.empty() ? "" : " ") += f.extension;
+  return out;
+}
+
 Result<MeshFormat> mesh_format_from_path(const std::string& path) {
   std::string ext = fs::path(path).extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  if (ext == ".obj") return MeshFormat::obj;
-  if (ext == ".ply") return MeshFormat::ply;
-  if (ext == ".off") return MeshFormat::off;
-  if (ext == ".stl") return MeshFormat::stl;
-  if (ext == ".drc") return MeshFormat::drc;
-  return input_error(path + ": unknown mesh extension '" + ext +
-                     "' (expected .obj, .ply, .off, .stl or .drc)");
+  for (const MeshFormatInfo& f : kFormats)
+    if (ext == f.extension) return f.format;
+  return input_error(path + ": unknown mesh extension '" + printable(ext) + "' (expected one of " +
+                     mesh_extensions() + ")");
 }
 
 namespace mesh_io {
@@ -109,7 +126,10 @@ Status finish_mesh(const std::string& path, Mesh& mesh, const ReadOptions& optio
 Result<Mesh> read_mesh(const std::string& path, const ReadOptions& options) {
   MM_ASSIGN_OR_RETURN(const MeshFormat format, mesh_format_from_path(path));
   MM_ASSIGN_OR_RETURN(const std::string data, mesh_io::read_file(path));
-  return read_mesh_data(data, format, path, options);
+  ReadOptions with_folder = options;
+  const fs::path parent = fs::path(path).parent_path();
+  with_folder.resource_folder = parent.empty() ? "." : parent.string();
+  return read_mesh_data(data, format, path, with_folder);
 }
 
 Result<Mesh> read_mesh_data(std::string_view data, MeshFormat format, const std::string& path,
@@ -124,6 +144,8 @@ Result<Mesh> read_mesh_data(std::string_view data, MeshFormat format, const std:
       case MeshFormat::off: status = mesh_io::read_off(path, data, mesh, options); break;
       case MeshFormat::stl: status = mesh_io::read_stl(path, data, mesh, options); break;
       case MeshFormat::drc: status = mesh_io::read_drc(path, data, mesh, options); break;
+      case MeshFormat::gltf: status = mesh_io::read_gltf(path, data, false, mesh, options); break;
+      case MeshFormat::glb: status = mesh_io::read_gltf(path, data, true, mesh, options); break;
     }
   } catch (const std::bad_alloc&) {
     return input_error(path + ": out of memory while reading (file too large?)");
@@ -152,6 +174,11 @@ Status write_mesh(const std::string& path, const Mesh& mesh, const WriteOptions&
       case MeshFormat::stl: bytes = mesh_io::write_stl(mesh, options); break;
       case MeshFormat::drc: {
         MM_ASSIGN_OR_RETURN(bytes, mesh_io::write_drc(mesh));
+        break;
+      }
+      case MeshFormat::gltf:
+      case MeshFormat::glb: {
+        MM_ASSIGN_OR_RETURN(bytes, mesh_io::write_gltf(mesh, format == MeshFormat::glb, options));
         break;
       }
     }

@@ -104,12 +104,20 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
 Status read_off(const std::string& path, std::string_view text, Mesh& mesh, const ReadOptions& options);
 Status read_stl(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options);
 Status read_drc(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options);
+// `binary`: .glb, else .gltf JSON.
+Status read_gltf(const std::string& path, std::string_view data, bool binary, Mesh& mesh, const ReadOptions& options);
+// A Draco mesh (a .drc file or a glTF KHR_draco_mesh_compression buffer view) within the Draco
+// budget for its size: positions from the attribute with `position_id` as unique id, or the one
+// named POSITION when it is negative.
+Status decode_draco(const std::string& path, std::string_view data, int position_id, Mesh& mesh,
+                    const ReadOptions& options);
 
 std::string write_obj(const Mesh& mesh);
 std::string write_ply(const Mesh& mesh, const WriteOptions& options);
 std::string write_off(const Mesh& mesh);
 std::string write_stl(const Mesh& mesh, const WriteOptions& options);
 Result<std::string> write_drc(const Mesh& mesh);
+Result<std::string> write_gltf(const Mesh& mesh, bool binary, const WriteOptions& options);
 
 template <class T>
 inline void append_binary(std::string& out, T value) {

@@ -109,7 +109,9 @@ Result<std::unique_ptr<PatchGenerator>> open_generator(const RunOptions& o, cons
 
 Result<Shape> load_shape(const RunOptions& o, RunReport& report) {
   Shape shape;
-  MM_ASSIGN_OR_RETURN(shape.mesh, read_mesh(o.input_path));
+  ReadOptions read_options;
+  read_options.notes = &report.input_notes;
+  MM_ASSIGN_OR_RETURN(shape.mesh, read_mesh(o.input_path, read_options));
   report.input_vertices = shape.mesh.n_vertices();
   report.input_faces = shape.mesh.n_faces();
   shape.cleaned = clean_mesh(shape.mesh);
@@ -491,7 +493,7 @@ const char* RunReport::fit_words() const {
 nlohmann::json RunReport::to_json() const {
   nlohmann::json j;
   j["generator"] = generator;
-  j["input"] = {{"vertices", input_vertices}, {"faces", input_faces}};
+  j["input"] = {{"vertices", input_vertices}, {"faces", input_faces}, {"notes", input_notes}};
   j["output"] = {{"vertices", output_vertices}, {"faces", output_faces}, {"boundary_edges", boundary_edges},
                  {"non_manifold_edges", non_manifold_edges}};
   j["patches_total"] = patches_total;

@@ -126,6 +126,67 @@ TEST(MeshmosaicCli, HelpAndVersion) {
   EXPECT_NE(version.out.find("meshmosaic "), std::string::npos);
 }
 
+// glTF in and out: the oracle gives the scene's triangles back as a GLB; what the reader skips is
+// one note line (none with --quiet); a broken GLB is one error line, exit 2, no output.
+TEST(MeshmosaicCli, GltfInAndOut) {
+  TempDir dir;
+  const std::string samples = testing_util::data_path("gltf/");
+  const RunResult oracle = run("meshmosaic --oracle " + samples + "hierarchy.glb " + dir.file("h.glb") + " --report " +
+                                   dir.file("h.json"), dir);
+  ASSERT_EQ(oracle.exit_code, 0) << oracle.err;
+  auto back = read_mesh(dir.file("h.glb"));
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_EQ(back->n_faces(), 36u);
+  EXPECT_EQ(oracle.err.find("note:"), std::string::npos) << oracle.err;
+
+  const RunResult noted = run("meshmosaic --oracle " + samples + "modes.gltf " + dir.file("m.ply") + " --report " +
+                                  dir.file("m.json"), dir);
+  ASSERT_EQ(noted.exit_code, 0) << noted.err;
+  EXPECT_NE(noted.err.find("meshmosaic: note: " + samples + "modes.gltf: skipped 2 point or line primitive(s)"),
+            std::string::npos) << noted.err;
+  const auto report = nlohmann::json::parse(testing_util::read_bytes(dir.file("m.json")));
+  EXPECT_EQ(report["input"]["notes"].size(), 1u);
+  EXPECT_EQ(run("meshmosaic --oracle -q " + samples + "modes.gltf " + dir.file("q.ply"), dir).err, "");
+
+  const std::string glb = testing_util::read_bytes(samples + "cube.glb");
+  testing_util::write_bytes(dir.file("cut.glb"), glb.substr(0, glb.size() - 9));
+  const RunResult bad = run("meshmosaic --oracle " + dir.file("cut.glb") + " " + dir.file("cut-out.glb"), dir);
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_EQ(count_lines(bad.err), 1u) << bad.err;
+  EXPECT_NE(bad.err.find(dir.file("cut.glb") + ": GLB header gives length"), std::string::npos) << bad.err;
+  EXPECT_FALSE(std::filesystem::exists(dir.file("cut-out.glb")));
+}
+
+// The demo model on a GLB, written as a GLB with patch colours.
+TEST(MeshmosaicCli, DemoModelOnAGlb) {
+  TempDir dir;
+  const RunResult r = run("meshmosaic " + testing_util::data_path("gltf/cube.glb") + " " + dir.file("c.glb") +
+                              " --color-patches --max-patch-tokens 300 -q", dir, "MESHMOSAIC_MODEL=");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto mesh = read_mesh(dir.file("c.glb"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_GT(mesh->n_faces(), 0u);
+  EXPECT_NE(testing_util::read_bytes(dir.file("c.glb")).find("COLOR_0"), std::string::npos);
+}
+
+// One list of formats: --formats, every app's help and the README's format table agree with it.
+TEST(MeshmosaicCli, OneListOfFormats) {
+  TempDir dir;
+  const RunResult formats = run("meshmosaic --formats", dir);
+  ASSERT_EQ(formats.exit_code, 0);
+  EXPECT_EQ(count_lines(formats.out), mesh_formats().size());
+  const std::string readme = testing_util::read_bytes(std::string(MESHMOSAIC_SOURCE_DIR) + "/README.md");
+  for (const MeshFormatInfo& f : mesh_formats()) {
+    EXPECT_NE(formats.out.find(std::string(f.extension) + "  " + std::string(f.name)), std::string::npos);
+    EXPECT_NE(readme.find("| `" + std::string(f.extension) + "` |"), std::string::npos) << f.extension;
+  }
+  for (const char* app : {"meshmosaic", "meshmosaic-eval", "meshmosaic-tokenize", "meshmosaic-trainset"}) {
+    const RunResult help = run(std::string(app) + " --help", dir);
+    EXPECT_NE(help.out.find(mesh_extensions()), std::string::npos) << app;
+    EXPECT_EQ(run(std::string(app) + " --formats", dir).out, formats.out) << app;
+  }
+}
+
 size_t count(const std::string& text, const std::string& what) {
   size_t n = 0;
   for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;

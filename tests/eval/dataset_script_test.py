@@ -44,12 +44,13 @@ def make_bin_dir(root):
     wrapper = os.path.join(bin_dir, "meshmosaic")
     with open(wrapper, "w") as f:
         f.write("""#!/bin/sh
+[ "$1" = --formats ] && exec '%s' "$@"
 printf '%%s|%%s\\n' "$1" "$*" >> '%s'
 case "$1" in
   *evalfail*) echo "not a mesh" > "$2"; exit 0 ;;
 esac
 exec '%s' "$@"
-""" % (calls, os.path.abspath(real)))
+""" % (os.path.abspath(real), calls, os.path.abspath(real)))
     os.chmod(wrapper, os.stat(wrapper).st_mode | stat.S_IXUSR)
     return bin_dir, calls
 

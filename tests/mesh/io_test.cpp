@@ -78,7 +78,7 @@ TEST_P(RoundTrip, KeepsCountsAndCoordinates) {
   ASSERT_TRUE(original.ok());
   // STL and Draco store float32: compare at float precision there.
   const std::string ext = GetParam().substr(GetParam().find('.'));
-  const bool float32 = ext == ".stl" || ext == ".drc";
+  const bool float32 = ext == ".stl" || ext == ".drc" || ext == ".glb" || ext == ".gltf";
   for (bool binary : {true, false}) {
     WriteOptions options;
     options.binary = binary;
@@ -98,7 +98,8 @@ TEST_P(RoundTrip, KeepsCountsAndCoordinates) {
 }
 
 INSTANTIATE_TEST_SUITE_P(AllFormats, RoundTrip,
-                         ::testing::Values("out.obj", "out.ply", "out.off", "out.stl", "out.drc", "OUT.PLY"));
+                         ::testing::Values("out.obj", "out.ply", "out.off", "out.stl", "out.drc", "out.glb",
+                                           "out.gltf", "OUT.PLY"));
 
 TEST(MeshIo, PlyDoubleCoordinatesSurviveExactly) {
   TempDir dir;
@@ -255,12 +256,12 @@ TEST(MeshIoBadInput, MissingFileAndDirectory) {
   EXPECT_NE(folder.status().message().find("is a directory"), std::string::npos);
 }
 
-// Every prefix of a valid binary PLY, STL and Draco file either reads or fails cleanly.
+// Every prefix of a valid binary PLY, STL, Draco and GLB file either reads or fails cleanly.
 TEST(MeshIoBadInput, EveryTruncationOfBinaryFilesFailsCleanly) {
   TempDir dir;
   auto mesh = read_mesh(data_path("boat.obj"));
   ASSERT_TRUE(mesh.ok());
-  for (const char* name : {"b.ply", "b.stl", "b.drc"}) {
+  for (const char* name : {"b.ply", "b.stl", "b.drc", "b.glb"}) {
     const std::string full_path = dir.file(std::string("full_") + name);
     ASSERT_TRUE(write_mesh(full_path, *mesh).ok());
     const std::string full = testing_util::read_bytes(full_path);
@@ -280,7 +281,7 @@ TEST(MeshIoBadInput, FlippedBytesNeverCrash) {
   auto mesh = read_mesh(data_path("boat.obj"));
   ASSERT_TRUE(mesh.ok());
   uint64_t state = 12345;
-  for (const char* name : {"f.ply", "f.stl", "f.obj", "f.off", "f.drc"}) {
+  for (const char* name : {"f.ply", "f.stl", "f.obj", "f.off", "f.drc", "f.glb", "f.gltf"}) {
     const std::string full_path = dir.file(std::string("full_") + name);
     ASSERT_TRUE(write_mesh(full_path, *mesh).ok());
     const std::string full = testing_util::read_bytes(full_path);

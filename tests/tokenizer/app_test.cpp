@@ -133,7 +133,9 @@ TEST_F(TokenizeApp, DecodeWritesTheMeshAndHandlesFraming) {
   // Raw soup and swapped frame.
   r = run("--decode " + tokens + " " + file("soup.obj") + " --no-postprocess --swap-xz");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  auto soup = read_mesh(file("soup.obj"), ReadOptions{.weld_exact_duplicates = false});
+  ReadOptions unwelded;
+  unwelded.weld_exact_duplicates = false;
+  auto soup = read_mesh(file("soup.obj"), unwelded);
   ASSERT_TRUE(soup.ok());
   EXPECT_EQ(soup->vertices.size(), 3u * 5856u);
 }

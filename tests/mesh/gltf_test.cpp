@@ -1,0 +1,407 @@
+// glTF 2.0 reading and writing: the samples of tests/data/gltf (README there), the bad-input
+// table of the glTF formats, and the Khronos validator on what we write (where node is present).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "meshmosaic/mesh/io.h"
+#include "test_util.h"
+
+namespace mm {
+namespace {
+
+using nlohmann::json;
+using testing_util::data_path;
+using testing_util::read_bytes;
+using testing_util::TempDir;
+using testing_util::write_bytes;
+
+// Six times the signed volume: positive for a closed mesh wound outwards.
+double signed_volume(const Mesh& m) {
+  double v = 0;
+  for (const Face& f : m.faces) v += m.vertices[f[0]].dot(m.vertices[f[1]].cross(m.vertices[f[2]]));
+  return v / 6;
+}
+
+struct Sample {
+  const char* file;
+  size_t faces;          // what the default scene shows: validator triangles x instances
+  size_t validator_triangles;  // the Khronos validator's count (per mesh primitive, not instance)
+  double volume;         // signed volume of what we read (NaN: open, not checked)
+};
+
+const Sample kSamples[] = {
+    {"cube.glb", 12, 12, 1.0},
+    {"cube-external.gltf", 12, 12, 1.0},
+    {"modes.gltf", 14, 14, std::nan("")},
+    {"hierarchy.glb", 36, 12, 1.0 + 8.0 + 1.0},     // cube, cube x2, mirrored cube
+    {"quantized.glb", 24, 24, 27.0 + 1728.0},       // [0,1]^3 and [0,4]^3, both scaled by 3
+    {"sparse.glb", 13, 13, std::nan("")},
+    {"draco.glb", 156, 156, std::nan("")},
+};
+
+std::string gltf_sample(const std::string& name) { return data_path("gltf/" + name); }
+
+TEST(Gltf, SamplesReadWithTheirFaceCountsAndPlacement) {
+  for (const Sample& s : kSamples) {
+    std::vector<std::string> notes;
+    ReadOptions options;
+    options.notes = &notes;
+    auto mesh = read_mesh(gltf_sample(s.file), options);
+    ASSERT_TRUE(mesh.ok()) << s.file << ": " << mesh.status().message();
+    EXPECT_EQ(mesh->n_faces(), s.faces) << s.file;
+    if (!std::isnan(s.volume)) {
+      EXPECT_NEAR(signed_volume(*mesh), s.volume, 1e-9) << s.file;
+    }
+    EXPECT_EQ(notes.size(), std::string(s.file) == "modes.gltf" ? 1u : 0u) << s.file;
+  }
+}
+
+TEST(Gltf, NodeTransformsComposeThroughTheHierarchy) {
+  auto mesh = read_mesh(gltf_sample("hierarchy.glb"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  // Root at z + 10; a cube scaled 2, moved 5 along x, turned 90 degrees about z; a mirrored cube
+  // at x - 3. The second scene (a cube at x = 100) is not the default one.
+  const BoundingBox box = bounding_box(*mesh);
+  EXPECT_TRUE(box.min.isApprox(Vec3(-4, 0, 10), 1e-12)) << box.min.transpose();
+  EXPECT_TRUE(box.max.isApprox(Vec3(1, 7, 12), 1e-12)) << box.max.transpose();
+}
+
+TEST(Gltf, StripsFansAndSkippedPrimitivesAreNoted) {
+  std::vector<std::string> notes;
+  ReadOptions options;
+  options.notes = &notes;
+  auto mesh = read_mesh(gltf_sample("modes.gltf"), options);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_NE(notes[0].find("skipped 2 point or line primitive"), std::string::npos) << notes[0];
+  // Every triangle of the strip and the fan faces +z, like the two unindexed ones.
+  for (const Face& f : mesh->faces)
+    EXPECT_GT(face_cross(*mesh, static_cast<size_t>(&f - mesh->faces.data())).z(), 0.0);
+}
+
+TEST(Gltf, SparseAccessorsReplaceTheirElements) {
+  auto mesh = read_mesh(gltf_sample("sparse.glb"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  const auto has = [&](const Vec3& p) {
+    for (const Vec3& v : mesh->vertices)
+      if (v == p) return true;
+    return false;
+  };
+  EXPECT_TRUE(has(Vec3(1, 1.5, 1.5)));
+  EXPECT_FALSE(has(Vec3(1, 1, 1)));    // replaced
+  EXPECT_TRUE(has(Vec3(0, 1, 3)));     // the triangle with no buffer view of its own
+}
+
+TEST(Gltf, DracoPrimitiveDecodesLikeTheDracoFile) {
+  auto from_gltf = read_mesh(gltf_sample("draco.glb"));
+  auto from_drc = read_mesh(std::string(MM_TEST_DATA_DIR) + "/../fuzz/drc/boat_edgebreaker.drc");
+  ASSERT_TRUE(from_gltf.ok()) << from_gltf.status().message();
+  ASSERT_TRUE(from_drc.ok()) << from_drc.status().message();
+  EXPECT_EQ(from_gltf->vertices, from_drc->vertices);
+  EXPECT_EQ(from_gltf->faces, from_drc->faces);
+}
+
+TEST(Gltf, ExternalBuffersNeedTheFilesFolder) {
+  const std::string path = gltf_sample("cube-external.gltf");
+  auto in_memory = read_mesh_data(read_bytes(path), MeshFormat::gltf, "cube-external.gltf");
+  ASSERT_FALSE(in_memory.ok());
+  EXPECT_NE(in_memory.status().message().find("embedded data only"), std::string::npos)
+      << in_memory.status().message();
+  ReadOptions options;
+  options.resource_folder = data_path("gltf");
+  EXPECT_TRUE(read_mesh_data(read_bytes(path), MeshFormat::gltf, "cube-external.gltf", options).ok());
+}
+
+// ---- bad input ----
+
+// A GLB of `doc` with `bin` as its BIN chunk (padded).
+std::string glb(const json& doc, std::string bin) {
+  std::string text = doc.dump();
+  text.resize((text.size() + 3) / 4 * 4, ' ');
+  bin.resize((bin.size() + 3) / 4 * 4, '\0');
+  std::string out = "glTF";
+  const auto u32 = [&](uint32_t v) { out.append(reinterpret_cast<const char*>(&v), 4); };
+  u32(2);
+  u32(static_cast<uint32_t>(12 + 8 + text.size() + (bin.empty() ? 0 : 8 + bin.size())));
+  u32(static_cast<uint32_t>(text.size()));
+  u32(0x4E4F534A);
+  out += text;
+  if (!bin.empty()) {
+    u32(static_cast<uint32_t>(bin.size()));
+    u32(0x004E4942);
+    out += bin;
+  }
+  return out;
+}
+
+// One triangle: positions (36 bytes) then uint16 indices (6 bytes), in buffer 0.
+struct Triangle {
+  json doc;
+  std::string bin;
+};
+
+Triangle triangle(const float* coords = nullptr) {
+  const float xyz[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  const uint16_t idx[3] = {0, 1, 2};
+  Triangle t;
+  t.bin.assign(reinterpret_cast<const char*>(coords ? coords : xyz), 36);
+  t.bin.append(reinterpret_cast<const char*>(idx), 6);
+  t.doc = {
+      {"asset", {{"version", "2.0"}}},
+      {"buffers", {{{"byteLength", 42}}}},
+      {"bufferViews", {{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 36}},
+                       {{"buffer", 0}, {"byteOffset", 36}, {"byteLength", 6}}}},
+      {"accessors", {{{"bufferView", 0}, {"componentType", 5126}, {"count", 3}, {"type", "VEC3"}},
+                     {{"bufferView", 1}, {"componentType", 5123}, {"count", 3}, {"type", "SCALAR"}}}},
+      {"meshes", {{{"primitives", {{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}}}}}},
+      {"nodes", {{{"mesh", 0}}}},
+      {"scenes", {{{"nodes", {0}}}}},
+      {"scene", 0},
+  };
+  return t;
+}
+
+std::string triangle_glb() {
+  const Triangle t = triangle();
+  return glb(t.doc, t.bin);
+}
+
+struct BadCase {
+  const char* name;
+  const char* file;
+  std::string bytes;
+  std::string expected;  // in the message
+};
+
+std::vector<BadCase> bad_cases() {
+  std::vector<BadCase> cases;
+  const std::string good = triangle_glb();
+  const auto patched = [&](size_t at, uint32_t value) {
+    std::string s = good;
+    std::memcpy(s.data() + at, &value, 4);
+    return s;
+  };
+  cases.push_back({"wrong magic", "m.glb", "glTX" + good.substr(4), "wrong magic"});
+  cases.push_back({"wrong version", "v.glb", patched(4, 1), "GLB version 1"});
+  cases.push_back({"length field", "l.glb", patched(8, static_cast<uint32_t>(good.size() + 4)), "gives length"});
+  cases.push_back({"JSON chunk length", "j.glb", patched(12, 1u << 20), "JSON chunk length"});
+  {
+    uint32_t json_length;
+    std::memcpy(&json_length, good.data() + 12, 4);
+    cases.push_back({"BIN chunk length", "b.glb", patched(20 + json_length, 4096), "chunk length"});
+  }
+  {
+    std::string s = good;
+    s[20] = '[';
+    cases.push_back({"broken JSON", "bj.glb", s, "malformed glTF"});
+  }
+  cases.push_back({"short", "s.glb", good.substr(0, 12), "shorter than"});
+  Triangle t = triangle();
+  t.doc["bufferViews"][0]["byteLength"] = 4000;
+  cases.push_back({"view out of buffer", "vb.glb", glb(t.doc, t.bin), "out of its buffer"});
+  t = triangle();
+  t.doc["accessors"][0]["count"] = 30;
+  cases.push_back({"accessor out of view", "av.glb", glb(t.doc, t.bin), "out of buffer view"});
+  t = triangle();
+  t.doc["accessors"][0]["byteOffset"] = 4294967290ull;
+  cases.push_back({"accessor offset overflow", "ao.glb", glb(t.doc, t.bin), "out of buffer view"});
+  t = triangle();
+  t.doc["accessors"][0]["bufferView"] = 7;
+  cases.push_back({"view index", "vi.glb", glb(t.doc, t.bin), "names buffer view 7, which does not exist"});
+  t = triangle();
+  t.doc["nodes"][0]["children"] = {0};
+  cases.push_back({"node cycle", "nc.glb", glb(t.doc, t.bin), "reached twice"});
+  t = triangle();
+  t.doc["nodes"][0]["mesh"] = 3;
+  cases.push_back({"mesh index", "mi.glb", glb(t.doc, t.bin), "mesh 3 does not exist"});
+  t = triangle();
+  t.doc["meshes"][0]["primitives"][0]["mode"] = 0;
+  cases.push_back({"only points", "p.glb", glb(t.doc, t.bin), "no triangle primitive"});
+  t = triangle();
+  t.doc["extensionsRequired"] = {"EXT_meshopt_compression"};
+  cases.push_back({"unsupported extension", "x.glb", glb(t.doc, t.bin), "requires extension EXT_meshopt_compression"});
+  t = triangle();
+  t.doc["nodes"] = {{{"scale", {1, 1e300, 1}}, {"children", {1}}}, {{"scale", {1, 1e300, 1}}, {"mesh", 0}}};
+  cases.push_back({"infinite transform", "it.glb", glb(t.doc, t.bin), "infinite"});
+  {
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    const float xyz[9] = {0, 0, 0, nan, 0, 0, 0, 1, 0};
+    t = triangle(xyz);
+    cases.push_back({"NaN position", "n.glb", glb(t.doc, t.bin), "NaN or infinite"});
+  }
+  t = triangle();
+  {
+    const uint16_t idx[3] = {0, 1, 9};
+    t.bin.replace(36, 6, reinterpret_cast<const char*>(idx), 6);
+  }
+  cases.push_back({"index out of range", "ir.glb", glb(t.doc, t.bin), "out of range"});
+  t = triangle();
+  t.doc["accessors"][0].erase("bufferView");
+  t.doc["accessors"][0]["count"] = 3000000000ull;
+  t.doc["meshes"][0]["primitives"][0].erase("indices");
+  cases.push_back({"huge count, no data", "hc.glb", glb(t.doc, t.bin), "more than the file's size allows"});
+  t = triangle();
+  t.doc["meshes"][0]["primitives"][0]["extensions"] = {
+      {"KHR_draco_mesh_compression", {{"bufferView", 0}, {"attributes", {{"POSITION", 0}}}}}};
+  cases.push_back({"Draco that does not decode", "d.glb", glb(t.doc, t.bin), "Draco"});
+  {
+    std::string deep = std::string(200, '[') + std::string(200, ']');
+    t = triangle();
+    t.doc["extras"] = "@";
+    std::string text = t.doc.dump();
+    text.replace(text.find("\"@\""), 3, deep);
+    cases.push_back({"deep JSON", "deep.gltf", text, "nested deeper"});
+  }
+  // .gltf with external buffers: missing, leaving the folder, absolute, remote.
+  for (const auto& [uri, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"nope.bin", "missing external file 'nope.bin'"},
+           {"../secret.bin", "a path leaving the file's folder"},
+           {"sub/../../secret.bin", "a path leaving the file's folder"},
+           {"/etc/passwd", "an absolute path"},
+           {"http://example.com/a.bin", "a URI with a scheme"},
+           {"file:///etc/passwd", "a URI with a scheme"}}) {
+    t = triangle();
+    t.doc["buffers"][0]["uri"] = uri;
+    cases.push_back({"external buffer", "e.gltf", t.doc.dump(), expected});
+  }
+  return cases;
+}
+
+TEST(GltfBadInput, EveryCaseFailsCleanlyWithOneLine) {
+  TempDir dir;
+  write_bytes(dir.file("../secret.bin"), std::string(42, '\0'));
+  for (const BadCase& c : bad_cases()) {
+    const std::string path = dir.file(c.file);
+    write_bytes(path, c.bytes);
+    auto mesh = read_mesh(path);
+    ASSERT_FALSE(mesh.ok()) << c.name;
+    EXPECT_EQ(mesh.status().code(), ErrorCode::bad_input) << c.name;
+    EXPECT_EQ(mesh.status().message().rfind(path + ": ", 0), 0u) << c.name << ": " << mesh.status().message();
+    EXPECT_NE(mesh.status().message().find(c.expected), std::string::npos) << c.name << ": " << mesh.status().message();
+    EXPECT_EQ(mesh.status().message().find('\n'), std::string::npos) << c.name;
+  }
+  std::filesystem::remove(dir.file("../secret.bin"));
+}
+
+TEST(GltfBadInput, TheTriangleTheCasesBreakIsValid) {
+  TempDir dir;
+  write_bytes(dir.file("t.glb"), triangle_glb());
+  auto mesh = read_mesh(dir.file("t.glb"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_EQ(mesh->n_faces(), 1u);
+  const Triangle t = triangle();
+  json external = t.doc;
+  external["buffers"][0]["uri"] = "t.bin";
+  write_bytes(dir.file("t.bin"), t.bin);
+  write_bytes(dir.file("t.gltf"), external.dump());
+  EXPECT_TRUE(read_mesh(dir.file("t.gltf")).ok());
+}
+
+// Node instancing cannot build more than the file's size allows: 3000 instances of a mesh of
+// 4000 vertices would be 300 MB from a 60 KB file.
+TEST(GltfBadInput, InstancingIsBoundedByTheFileSize) {
+  TempDir dir;
+  std::string bin(4000 * 12, '\0');
+  for (size_t i = 0; i < 4000; ++i) {
+    const float xyz[3] = {static_cast<float>(i), static_cast<float>(i % 3), static_cast<float>(i % 7)};
+    std::memcpy(bin.data() + 12 * i, xyz, 12);
+  }
+  json doc = {{"asset", {{"version", "2.0"}}},
+              {"buffers", {{{"byteLength", bin.size()}}}},
+              {"bufferViews", {{{"buffer", 0}, {"byteLength", bin.size()}}}},
+              {"accessors", {{{"bufferView", 0}, {"componentType", 5126}, {"count", 4000}, {"type", "VEC3"}}}},
+              {"meshes", {{{"primitives", {{{"attributes", {{"POSITION", 0}}}}}}}}}};
+  doc["nodes"] = json::array();
+  doc["scenes"] = {{{"nodes", json::array()}}};
+  for (int i = 0; i < 3000; ++i) {
+    doc["nodes"].push_back({{"mesh", 0}});
+    doc["scenes"][0]["nodes"].push_back(i);
+  }
+  write_bytes(dir.file("bomb.glb"), glb(doc, bin));
+  auto mesh = read_mesh(dir.file("bomb.glb"));
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_NE(mesh.status().message().find("instanced too often"), std::string::npos) << mesh.status().message();
+}
+
+// ---- writing ----
+
+// The JSON of a .gltf or .glb file.
+json gltf_json(const std::string& path) {
+  const std::string bytes = read_bytes(path);
+  if (bytes.rfind("glTF", 0) != 0) return json::parse(bytes);
+  uint32_t length;
+  std::memcpy(&length, bytes.data() + 12, 4);
+  return json::parse(bytes.substr(20, length));
+}
+
+TEST(GltfWrite, GlbAndGltfReadBackWithColoursSplitPerPatch) {
+  TempDir dir;
+  auto spot = read_mesh(data_path("spot.obj"));
+  ASSERT_TRUE(spot.ok());
+  Mesh colored = *spot;
+  for (size_t f = 0; f < colored.n_faces(); ++f)
+    colored.face_colors.push_back({static_cast<uint8_t>(f % 2 ? 200 : 10), 50, 90});
+  for (const char* name : {"o.glb", "o.gltf"}) {
+    ASSERT_TRUE(write_mesh(dir.file(name), colored).ok());
+    auto back = read_mesh(dir.file(name));
+    ASSERT_TRUE(back.ok()) << back.status().message();
+    EXPECT_EQ(back->n_faces(), spot->n_faces());
+    EXPECT_EQ(back->n_vertices(), spot->n_vertices());  // the colour split is welded back
+    const json doc = gltf_json(dir.file(name));
+    const json& attributes = doc["meshes"][0]["primitives"][0]["attributes"];
+    EXPECT_TRUE(attributes.contains("COLOR_0"));
+    EXPECT_TRUE(attributes.contains("NORMAL"));
+    EXPECT_GT(doc["accessors"][attributes["POSITION"].get<int>()]["count"].get<size_t>(), spot->n_vertices());
+  }
+}
+
+// The Khronos validator finds no error and no warning in what we write, and counts the samples'
+// triangles as the table above says. Runs where node is; cmake/install-deps.sh installs the
+// validator (tests/node).
+TEST(GltfWrite, KhronosValidatorAcceptsOurOutputAndCountsTheSamples) {
+  if (std::system("command -v node > /dev/null 2>&1") != 0) GTEST_SKIP() << "node is not installed";
+  const std::string node_dir = std::string(MM_TEST_DATA_DIR) + "/../node";
+  ASSERT_TRUE(std::filesystem::exists(node_dir + "/node_modules/gltf-validator"))
+      << "the validator is not installed: run cmake/install-deps.sh";
+  TempDir dir;
+  auto spot = read_mesh(data_path("spot.obj"));
+  ASSERT_TRUE(spot.ok());
+  Mesh colored = *spot;
+  for (size_t f = 0; f < colored.n_faces(); ++f) colored.face_colors.push_back({static_cast<uint8_t>(f / 100), 1, 2});
+  ASSERT_TRUE(write_mesh(dir.file("plain.glb"), *spot).ok());
+  ASSERT_TRUE(write_mesh(dir.file("colored.glb"), colored).ok());
+  ASSERT_TRUE(write_mesh(dir.file("embedded.gltf"), *spot).ok());
+  std::string files = dir.file("plain.glb") + " " + dir.file("colored.glb") + " " + dir.file("embedded.gltf");
+  for (const Sample& s : kSamples) files += " " + gltf_sample(s.file);
+  FILE* pipe = popen(("node " + node_dir + "/validate_gltf.mjs " + files).c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string out;
+  char buffer[4096];
+  while (size_t n = std::fread(buffer, 1, sizeof(buffer), pipe)) out.append(buffer, n);
+  ASSERT_EQ(pclose(pipe), 0) << out;
+  size_t lines = 0;
+  for (size_t at = 0, end; (end = out.find('\n', at)) != std::string::npos; at = end + 1, ++lines) {
+    const json report = json::parse(out.substr(at, end - at));
+    const std::string file = report["file"];
+    EXPECT_EQ(report["errors"], 0) << report.dump();
+    EXPECT_EQ(report["warnings"], 0) << report.dump();
+    if (lines < 3) {
+      EXPECT_EQ(report["triangles"], spot->n_faces()) << file;
+    }
+    for (const Sample& s : kSamples) {
+      if (file == gltf_sample(s.file)) {
+        EXPECT_EQ(report["triangles"], s.validator_triangles) << file;
+      }
+    }
+  }
+  EXPECT_EQ(lines, 3 + std::size(kSamples));
+}
+
+}  // namespace
+}  // namespace mm
