@@ -79,6 +79,8 @@ int main(int argc, char** argv) {
   app.add_option("--report", o.report_path, "write a JSON report here");
   app.add_option("--dump-patches", o.dump_dir, "write each input and generated patch and the labels here");
   app.add_flag("--color-patches", o.color_patches, "colour faces by patch (PLY, and glTF as COLOR_0)");
+  app.add_flag("--keep-colors", o.keep_colors,
+               "carry the input's vertex colours to the output's vertices (PLY, OBJ, glTF)");
   bool quiet = false;
   app.add_flag("--quiet,-q", quiet, "print nothing but errors");
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());

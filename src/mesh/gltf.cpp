@@ -304,13 +304,17 @@ class GltfReader {
   }
 
   // The values of accessor `index` as doubles, (count, components); `components` is what the
-  // caller needs (3 for positions, 1 for indices).
-  Result<std::vector<double>> read_accessor(int index, int components, const std::string& what) {
+  // caller needs (3 for positions, 1 for indices; 0: 3 or 4, for colours, set to the accessor's).
+  Result<std::vector<double>> read_accessor(int index, int& components, const std::string& what) {
     const std::string name = what + " accessor " + std::to_string(index);
     if (index < 0 || static_cast<size_t>(index) >= model_.accessors.size())
       return error(what + " accessor " + std::to_string(index) + " does not exist");
     const tinygltf::Accessor& a = model_.accessors[index];
-    const int type_components = a.type == TINYGLTF_TYPE_SCALAR ? 1 : a.type == TINYGLTF_TYPE_VEC3 ? 3 : 0;
+    const int type_components = a.type == TINYGLTF_TYPE_SCALAR ? 1
+                                : a.type == TINYGLTF_TYPE_VEC3 ? 3
+                                : a.type == TINYGLTF_TYPE_VEC4 ? 4
+                                                               : 0;
+    if (components == 0 && (type_components == 3 || type_components == 4)) components = type_components;
     if (type_components != components) return error(name + " has the wrong type for " + what);
     const int size = component_size(a.componentType);
     if (size == 0) return error(name + " has component type " + std::to_string(a.componentType));
@@ -444,14 +448,24 @@ class GltfReader {
     } else {
       const auto position = prim.attributes.find("POSITION");
       if (position == prim.attributes.end()) return error(name + " has no POSITION attribute");
-      MM_ASSIGN_OR_RETURN(const std::vector<double> xyz, read_accessor(position->second, 3, "POSITION"));
+      int three = 3, one = 1;
+      MM_ASSIGN_OR_RETURN(const std::vector<double> xyz, read_accessor(position->second, three, "POSITION"));
       const size_t n_vertices = xyz.size() / 3;
       if (n_vertices >= (1ull << 31)) return error(name + " has too many vertices");
       part.vertices.resize(n_vertices);
       for (size_t v = 0; v < n_vertices; ++v) part.vertices[v] = Vec3(xyz[3 * v], xyz[3 * v + 1], xyz[3 * v + 2]);
+      if (const auto color = prim.attributes.find("COLOR_0"); color != prim.attributes.end()) {
+        int width = 0;
+        MM_ASSIGN_OR_RETURN(const std::vector<double> rgb, read_accessor(color->second, width, "COLOR_0"));
+        if (rgb.size() / width != n_vertices) return error(name + " has a COLOR_0 of another length than POSITION");
+        part.vertex_colors.resize(n_vertices);
+        for (size_t v = 0; v < n_vertices; ++v)
+          for (int c = 0; c < 3; ++c)
+            part.vertex_colors[v][c] = static_cast<uint8_t>(std::lround(std::clamp(rgb[width * v + c], 0.0, 1.0) * 255.0));
+      }
       std::vector<double> order;
       if (prim.indices >= 0) {
-        MM_ASSIGN_OR_RETURN(order, read_accessor(prim.indices, 1, "index"));
+        MM_ASSIGN_OR_RETURN(order, read_accessor(prim.indices, one, "index"));
         const int type = model_.accessors[prim.indices].componentType;
         if (type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
             type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
@@ -511,6 +525,12 @@ class GltfReader {
     const Eigen::Matrix3d linear = world.topLeftCorner<3, 3>();
     const Vec3 offset = world.topRightCorner<3, 1>();
     for (const Vec3& v : part.vertices) mesh.vertices.push_back(linear * v + offset);
+    // COLOR_0 where a primitive has it; white for the others once one has.
+    if (!mesh.vertex_colors.empty() || !part.vertex_colors.empty()) {
+      mesh.vertex_colors.resize(base, Rgb{255, 255, 255});
+      if (part.vertex_colors.empty()) mesh.vertex_colors.resize(mesh.vertices.size(), Rgb{255, 255, 255});
+      else mesh.vertex_colors.insert(mesh.vertex_colors.end(), part.vertex_colors.begin(), part.vertex_colors.end());
+    }
     const bool flip = linear.determinant() < 0;
     for (const Face& f : part.faces)
       mesh.faces.push_back(flip ? Face{base + f[0], base + f[2], base + f[1]} : Face{base + f[0], base + f[1], base + f[2]});
@@ -622,7 +642,8 @@ int add_accessor(tinygltf::Model& model, const std::vector<T>& values, int compo
 }  // namespace
 
 Result<std::string> write_gltf(const Mesh& input, bool binary, const WriteOptions& options) {
-  // glTF colours belong to vertices: with face colours, a vertex is split per colour around it.
+  // glTF colours belong to vertices: with face colours, a vertex is split per colour around it;
+  // otherwise vertex colours, if any, are written as they are.
   Mesh mesh;
   std::vector<Rgb> colors;
   if (options.face_colors && input.face_colors.size() == input.faces.size() && !input.faces.empty()) {
@@ -641,6 +662,7 @@ Result<std::string> write_gltf(const Mesh& input, bool binary, const WriteOption
   } else {
     mesh.vertices = input.vertices;
     mesh.faces = input.faces;
+    if (input.vertex_colors.size() == input.vertices.size()) colors = input.vertex_colors;
   }
 
   std::vector<float> positions, normal_values;

@@ -89,15 +89,21 @@ void weld_exact_duplicates(Mesh& mesh) {
   std::vector<int32_t> remap(mesh.vertices.size());
   std::vector<Vec3> welded;
   welded.reserve(mesh.vertices.size());
+  const bool colors = !mesh.vertex_colors.empty();
+  size_t next = 0;
   for (size_t i = 0; i < mesh.vertices.size(); ++i) {
     auto [it, inserted] = first_index.try_emplace(mesh.vertices[i], static_cast<int32_t>(welded.size()));
-    if (inserted) welded.push_back(mesh.vertices[i]);
+    if (inserted) {
+      welded.push_back(mesh.vertices[i]);
+      if (colors) mesh.vertex_colors[next++] = mesh.vertex_colors[i];  // the first one's colour
+    }
     remap[i] = it->second;
   }
   if (welded.size() == mesh.vertices.size()) return;
   for (Face& f : mesh.faces)
     for (int32_t& v : f) v = remap[v];
   mesh.vertices = std::move(welded);
+  if (colors) mesh.vertex_colors.resize(mesh.vertices.size());
 }
 
 }  // namespace
@@ -117,6 +123,7 @@ Status finish_mesh(const std::string& path, Mesh& mesh, const ReadOptions& optio
   }
   if (mesh.faces.empty()) return input_error(path + ": mesh has no faces");
   if (!mesh.face_colors.empty() && mesh.face_colors.size() != mesh.faces.size()) mesh.face_colors.clear();
+  if (!mesh.vertex_colors.empty() && mesh.vertex_colors.size() != mesh.vertices.size()) mesh.vertex_colors.clear();
   if (options.weld_exact_duplicates) weld_exact_duplicates(mesh);
   return {};
 }

@@ -1,5 +1,5 @@
 // Stanford PLY, ascii and binary (either byte order). Reads the `vertex` element's x, y, z and the
-// `face` element's vertex_indices / vertex_index list (plus optional red/green/blue); every other
+// `face` element's vertex_indices / vertex_index list (both with optional red/green/blue); every other
 // element and property is skipped. Writes binary little-endian or ascii, with optional face colours.
 #include <algorithm>
 #include <bit>
@@ -197,9 +197,11 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
       if (is_vertex && name == "z") xyz[2] = static_cast<int>(k);
       if (is_face && element.properties[k].is_list && (name == "vertex_indices" || name == "vertex_index"))
         index_prop = static_cast<int>(k);
-      if (is_face && name == "red") rgb[0] = static_cast<int>(k);
-      if (is_face && name == "green") rgb[1] = static_cast<int>(k);
-      if (is_face && name == "blue") rgb[2] = static_cast<int>(k);
+      if ((is_face || is_vertex) && !element.properties[k].is_list) {
+        if (name == "red") rgb[0] = static_cast<int>(k);
+        if (name == "green") rgb[1] = static_cast<int>(k);
+        if (name == "blue") rgb[2] = static_cast<int>(k);
+      }
     }
     if (is_vertex) {
       if (xyz[0] < 0 || xyz[1] < 0 || xyz[2] < 0) return ply_error(path, "PLY vertex element lacks x, y or z");
@@ -207,7 +209,14 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
       have_vertices = true;
     }
     if (is_face && index_prop < 0) return ply_error(path, "PLY face element has no vertex_indices list");
-    const bool has_colors = is_face && rgb[0] >= 0 && rgb[1] >= 0 && rgb[2] >= 0;
+    const bool has_colors = rgb[0] >= 0 && rgb[1] >= 0 && rgb[2] >= 0;
+    // Colours are bytes, or (float and double properties) fractions of 1.
+    double color_scale[3] = {1, 1, 1};
+    for (int a = 0; a < 3 && has_colors; ++a) {
+      const PlyType t = element.properties[rgb[a]].type;
+      if (t == PlyType::f32 || t == PlyType::f64) color_scale[a] = 255.0;
+    }
+    if (has_colors && is_vertex) mesh.vertex_colors.reserve(element.count);
     uint64_t item = 0;
     const auto read_error = [&] {
       if (reader.non_finite())
@@ -241,11 +250,14 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
           for (int a = 0; a < 3; ++a) {
             if (static_cast<int>(k) == xyz[a]) p[a] = value;
             if (has_colors && static_cast<int>(k) == rgb[a])
-              color[a] = static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
+              color[a] = static_cast<uint8_t>(std::lround(std::clamp(value * color_scale[a], 0.0, 255.0)));
           }
         }
       }
-      if (is_vertex) mesh.vertices.push_back(p);
+      if (is_vertex) {
+        mesh.vertices.push_back(p);
+        if (has_colors) mesh.vertex_colors.push_back(color);
+      }
       if (is_face) {
         if (corners.size() < 3) return ply_error(path, "face " + std::to_string(item) + " has fewer than 3 corners");
         append_fan(corners.data(), corners.size(), mesh.faces);
@@ -272,23 +284,28 @@ std::string write_ply(const Mesh& mesh, const WriteOptions& options) {
   // float32 when that loses nothing (what most tools expect), double otherwise.
   const bool as_float = all_float_exact(mesh);
   const bool colors = options.face_colors && mesh.face_colors.size() == mesh.faces.size() && !mesh.faces.empty();
+  const bool vertex_colors = mesh.vertex_colors.size() == mesh.vertices.size() && !mesh.vertices.empty();
   std::string out = "ply\n";
   out += options.binary ? "format binary_little_endian 1.0\n" : "format ascii 1.0\n";
   out += "comment written by meshmosaic\n";
   out += "element vertex " + std::to_string(mesh.vertices.size()) + "\n";
   const char* type = as_float ? "float" : "double";
   for (const char* axis : {"x", "y", "z"}) out += std::string("property ") + type + " " + axis + "\n";
+  if (vertex_colors) out += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
   out += "element face " + std::to_string(mesh.faces.size()) + "\n";
   out += "property list uchar int vertex_indices\n";
   if (colors) out += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
   out += "end_header\n";
   if (options.binary) {
     static_assert(std::endian::native == std::endian::little, "binary writers assume a little-endian host");
-    for (const Vec3& v : mesh.vertices)
+    for (size_t i = 0; i < mesh.vertices.size(); ++i) {
       for (int a = 0; a < 3; ++a) {
-        if (as_float) append_binary<float>(out, static_cast<float>(v[a]));
-        else append_binary<double>(out, v[a]);
+        if (as_float) append_binary<float>(out, static_cast<float>(mesh.vertices[i][a]));
+        else append_binary<double>(out, mesh.vertices[i][a]);
       }
+      if (vertex_colors)
+        for (uint8_t c : mesh.vertex_colors[i]) append_binary<uint8_t>(out, c);
+    }
     for (size_t f = 0; f < mesh.faces.size(); ++f) {
       append_binary<uint8_t>(out, 3);
       for (int32_t idx : mesh.faces[f]) append_binary<int32_t>(out, idx);
@@ -296,12 +313,15 @@ std::string write_ply(const Mesh& mesh, const WriteOptions& options) {
         for (uint8_t c : mesh.face_colors[f]) append_binary<uint8_t>(out, c);
     }
   } else {
-    for (const Vec3& v : mesh.vertices) {
+    for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+      const Vec3& v = mesh.vertices[i];
       append_number(out, v[0]);
       out += ' ';
       append_number(out, v[1]);
       out += ' ';
       append_number(out, v[2]);
+      if (vertex_colors)
+        for (uint8_t c : mesh.vertex_colors[i]) (out += ' ') += std::to_string(c);
       out += '\n';
     }
     for (size_t f = 0; f < mesh.faces.size(); ++f) {

@@ -110,13 +110,17 @@ CleanReport clean_mesh(Mesh& mesh) {
   for (const Face& t : mesh.faces)
     for (int32_t v : t) remap[v] = 0;
   int32_t next = 0;
+  const bool vertex_colors = mesh.vertex_colors.size() == mesh.vertices.size();
   for (size_t v = 0; v < remap.size(); ++v) {
     if (remap[v] < 0) continue;
     mesh.vertices[next] = mesh.vertices[v];
+    if (vertex_colors) mesh.vertex_colors[next] = mesh.vertex_colors[v];
     remap[v] = next++;
   }
   report.dropped_unreferenced = mesh.vertices.size() - static_cast<size_t>(next);
   mesh.vertices.resize(next);
+  if (vertex_colors) mesh.vertex_colors.resize(next);
+  else mesh.vertex_colors.clear();
   for (Face& t : mesh.faces)
     for (int32_t& v : t) v = remap[v];
   report.edges = edge_stats(mesh);

@@ -12,6 +12,7 @@
 #include "meshmosaic/core/printable.h"
 #include "meshmosaic/core/process.h"
 #include "meshmosaic/core/random.h"
+#include "meshmosaic/mesh/colors.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/mesh/preprocess.h"
 #include "meshmosaic/pipeline/assemble.h"
@@ -56,6 +57,7 @@ Status validate(const RunOptions& o) {
   if (o.candidates * o.parallel_patches > kMaxBatchSequences)
     return usage_error("--candidates times --parallel-patches is " + std::to_string(o.candidates * o.parallel_patches) +
                        " sequences decoding together; at most " + std::to_string(kMaxBatchSequences));
+  if (o.keep_colors && o.color_patches) return usage_error("--keep-colors and --color-patches both colour the output: choose one");
   if (o.candidate_temperature && !(*o.candidate_temperature >= 0 && std::isfinite(*o.candidate_temperature)))
     return usage_error("--candidate-temperature must be >= 0");
   if (o.min_fit && !(*o.min_fit >= 0 && *o.min_fit <= 1)) return usage_error("--min-fit must be in [0, 1]");
@@ -112,6 +114,8 @@ Result<Shape> load_shape(const RunOptions& o, RunReport& report) {
   ReadOptions read_options;
   read_options.notes = &report.input_notes;
   MM_ASSIGN_OR_RETURN(shape.mesh, read_mesh(o.input_path, read_options));
+  if (o.keep_colors && !has_colors(shape.mesh))
+    report.input_notes.push_back(o.input_path + ": has no vertex or face colours; --keep-colors keeps none");
   report.input_vertices = shape.mesh.n_vertices();
   report.input_faces = shape.mesh.n_faces();
   shape.cleaned = clean_mesh(shape.mesh);
@@ -394,6 +398,7 @@ Result<Mesh> finish_mesh(Mesh out, const std::vector<int32_t>& face_patch, const
   if (out.faces.empty()) return model_error(o.input_path + ": no patch produced any face; nothing to write");
   fix_orientation(out);
   report.fit = score_patch_fit(out, shape.mesh, mesh_fit_options(o.seed));
+  if (o.keep_colors) out.vertex_colors = colors_at_nearest_points(shape.mesh, out.vertices);
   invert_transform(out, shape.to_shape);
   if (o.color_patches) {
     out.face_colors.resize(out.faces.size());

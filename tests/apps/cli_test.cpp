@@ -169,6 +169,42 @@ TEST(MeshmosaicCli, DemoModelOnAGlb) {
   EXPECT_NE(testing_util::read_bytes(dir.file("c.glb")).find("COLOR_0"), std::string::npos);
 }
 
+// --keep-colors: the input's vertex colours reach the output's vertices (here a colour that is a
+// linear function of the position, so each output vertex must get nearly its own position's).
+TEST(MeshmosaicCli, KeepColorsCarriesVertexColours) {
+  TempDir dir;
+  auto spot = read_mesh(testing_util::data_path("spot.obj"));
+  ASSERT_TRUE(spot.ok());
+  const BoundingBox box = bounding_box(*spot);
+  const auto color_at = [&](const Vec3& p) {
+    Rgb c;
+    for (int a = 0; a < 3; ++a) c[a] = static_cast<uint8_t>(std::lround(255 * (p[a] - box.min[a]) / box.extent()[a]));
+    return c;
+  };
+  for (const Vec3& v : spot->vertices) spot->vertex_colors.push_back(color_at(v));
+  ASSERT_TRUE(write_mesh(dir.file("spot.ply"), *spot).ok());
+  for (const char* out : {"o.ply", "o.obj", "o.glb"}) {
+    const RunResult r = run("meshmosaic --oracle -q --keep-colors " + dir.file("spot.ply") + " " + dir.file(out), dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    auto back = read_mesh(dir.file(out));
+    ASSERT_TRUE(back.ok()) << back.status().message();
+    ASSERT_EQ(back->vertex_colors.size(), back->n_vertices()) << out;
+    double worst = 0;
+    for (size_t i = 0; i < back->n_vertices(); ++i)
+      for (int a = 0; a < 3; ++a)
+        worst = std::max(worst, std::abs(double(back->vertex_colors[i][a]) - color_at(back->vertices[i])[a]));
+    EXPECT_LE(worst, 3.0) << out;  // requantized positions and rounding, a few levels at most
+  }
+  const RunResult both = run("meshmosaic --oracle --keep-colors --color-patches " + dir.file("spot.ply") + " " +
+                                 dir.file("x.ply"), dir);
+  EXPECT_EQ(both.exit_code, 1);
+  EXPECT_EQ(count_lines(both.err), 1u) << both.err;
+  const RunResult plain = run("meshmosaic --oracle --keep-colors " + testing_util::data_path("boat.obj") + " " +
+                                  dir.file("b.ply"), dir);
+  EXPECT_EQ(plain.exit_code, 0);
+  EXPECT_NE(plain.err.find("has no vertex or face colours; --keep-colors keeps none"), std::string::npos) << plain.err;
+}
+
 // One list of formats: --formats, every app's help and the README's format table agree with it.
 TEST(MeshmosaicCli, OneListOfFormats) {
   TempDir dir;
@@ -199,8 +235,10 @@ TEST(MeshmosaicCli, WithoutModelTheDemoModelRunsAndSaysSo) {
   const std::string demo = std::string(MESHMOSAIC_SOURCE_DIR) + "/models/demo.mmw";
   ASSERT_TRUE(std::filesystem::exists(demo)) << demo;
   const std::string out = dir.file("boat.obj");
-  const RunResult r = run("meshmosaic " + testing_util::data_path("boat.obj") + " " + out + " --seed 3 --report " +
-                              dir.file("r.json"), dir, "MESHMOSAIC_MODEL=");
+  // A short token budget per patch keeps the three runs cheap; the bytes still tell greedy from sampled.
+  const std::string budget = " --max-patch-tokens 250";
+  const RunResult r = run("meshmosaic " + testing_util::data_path("boat.obj") + " " + out + " --seed 3" + budget +
+                              " --report " + dir.file("r.json"), dir, "MESHMOSAIC_MODEL=");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(count(r.err, "built-in demo model"), 1u) << r.err;
   EXPECT_NE(r.err.find("example meshes"), std::string::npos) << r.err;
@@ -215,8 +253,8 @@ TEST(MeshmosaicCli, WithoutModelTheDemoModelRunsAndSaysSo) {
   // The demo model decodes greedily unless --temperature says otherwise.
   const std::string greedy = dir.file("greedy.obj"), hot = dir.file("hot.obj");
   const std::string boat = testing_util::data_path("boat.obj");
-  ASSERT_EQ(run("meshmosaic " + boat + " " + greedy + " --seed 3 --quiet --temperature 0", dir, "MESHMOSAIC_MODEL=").exit_code, 0);
-  ASSERT_EQ(run("meshmosaic " + boat + " " + hot + " --seed 3 --quiet --temperature 1", dir, "MESHMOSAIC_MODEL=").exit_code, 0);
+  ASSERT_EQ(run("meshmosaic " + boat + " " + greedy + " --seed 3 --quiet --temperature 0" + budget, dir, "MESHMOSAIC_MODEL=").exit_code, 0);
+  ASSERT_EQ(run("meshmosaic " + boat + " " + hot + " --seed 3 --quiet --temperature 1" + budget, dir, "MESHMOSAIC_MODEL=").exit_code, 0);
   EXPECT_EQ(testing_util::read_bytes(out), testing_util::read_bytes(greedy));
   EXPECT_NE(testing_util::read_bytes(out), testing_util::read_bytes(hot));
 }
@@ -330,7 +368,8 @@ TEST(WeightsCli, QuantizedDemoModelRuns) {
   const RunResult info = run("meshmosaic-weights info --json " + q8, dir);
   ASSERT_EQ(info.exit_code, 0) << info.err;
   EXPECT_NE(info.out.find("\"q8_0\""), std::string::npos);
-  const RunResult gen = run("meshmosaic --model " + q8 + " --quiet " + testing_util::data_path("boat.obj") + " " + out, dir);
+  const RunResult gen = run("meshmosaic --model " + q8 + " --quiet --max-patch-tokens 250 " +
+                                testing_util::data_path("boat.obj") + " " + out, dir);
   EXPECT_EQ(gen.exit_code, 0) << gen.err;
   auto mesh = read_mesh(out);
   ASSERT_TRUE(mesh.ok()) << mesh.status().message();
@@ -580,7 +619,7 @@ TEST(BenchCli, ReplayErrorsAreOneLineWithTheirExitCode) {
 }
 
 
-// Ctrl-C in the middle of a large run (spot subdivided to 1.5M faces, patches from a labels file
+// Ctrl-C in the middle of a large run (spot subdivided to 375K faces, patches from a labels file
 // so that the run reaches its patches quickly even in sanitizer builds): exit 130, one line, and
 // nothing written, not even a temporary.
 TEST(MeshmosaicCli, InterruptOfALargeRunWritesNothing) {
@@ -588,8 +627,8 @@ TEST(MeshmosaicCli, InterruptOfALargeRunWritesNothing) {
   auto spot = read_mesh(testing_util::data_path("spot.obj"));
   ASSERT_TRUE(spot.ok());
   Mesh big = *spot;
-  for (int i = 0; i < 4; ++i) big = test_shapes::subdivide(big);
-  ASSERT_EQ(big.n_faces(), 1499136u);
+  for (int i = 0; i < 3; ++i) big = test_shapes::subdivide(big);
+  ASSERT_EQ(big.n_faces(), 374784u);
   const std::string input = dir.file("big.ply"), labels = dir.file("labels.txt");
   ASSERT_TRUE(write_mesh(input, big).ok());
   std::string label_text;

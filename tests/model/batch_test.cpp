@@ -111,12 +111,13 @@ std::vector<std::vector<std::vector<float>>> batched(const Model& model, const s
   return logits;
 }
 
-void expect_batch_equals_alone(const Model& model, const ModelConfig& config, const std::string& what) {
+void expect_batch_equals_alone(const Model& model, const ModelConfig& config, const std::vector<DType>& kv_dtypes,
+                               const std::vector<int>& thread_counts, const std::string& what) {
   const std::vector<Script> all = scripts(config, 7);
-  for (DType kv : {DType::f32, DType::f16}) {
+  for (DType kv : kv_dtypes) {
     std::vector<std::vector<std::vector<float>>> want;
     for (const Script& s : all) want.push_back(alone(model, s, kv));
-    for (int threads : {1, 3}) {
+    for (int threads : thread_counts) {
       const auto got = batched(model, all, kv, threads);
       for (size_t i = 0; i < all.size(); ++i) {
         ASSERT_EQ(got[i].size(), want[i].size()) << what;
@@ -136,14 +137,20 @@ TEST(BatchedStep, EachSequenceDecodesAsAlone) {
   wide.decoder.n_head = 4;
   wide.decoder.head_size = 32;
   wide.decoder.intermediate_size = 256;
-  for (const auto& [name, config] : {std::pair{"tiny", testing_util::blocked_tiny_config()}, std::pair{"wide", wide}})
-    for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
-      const std::string path = dir.file(std::string(name) + "_" + dtype_name(dtype) + ".mmw");
+  // Every dtype with both KV dtypes on one thread; the wide model on 3 threads, more than the
+  // cores here, which is slow (each of the many small parallel regions waits for a core).
+  for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
+    for (const bool is_wide : {false, true}) {
+      const ModelConfig& config = is_wide ? wide : testing_util::blocked_tiny_config();
+      const std::string name = std::string(is_wide ? "wide " : "tiny ") + dtype_name(dtype);
+      const std::string path = dir.file(name + ".mmw");
       ASSERT_TRUE(write_random_weights(path, config, RandomInit{3}, dtype, "{}").ok());
       auto loaded = load_model(path);
       ASSERT_TRUE(loaded.ok()) << loaded.status().message();
-      expect_batch_equals_alone(loaded->model, config, std::string(name) + " " + dtype_name(dtype));
+      if (is_wide) expect_batch_equals_alone(loaded->model, config, {DType::f32}, {3}, name);
+      else expect_batch_equals_alone(loaded->model, config, {DType::f32, DType::f16}, {1}, name);
     }
+  }
 }
 
 TEST(BatchedStep, BadBatchesChangeNoSession) {

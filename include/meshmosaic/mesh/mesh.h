@@ -17,7 +17,8 @@ using Rgb = std::array<uint8_t, 3>;
 struct Mesh {
   std::vector<Vec3> vertices;     // (n_vertices, 3)
   std::vector<Face> faces;        // (n_faces, 3), indices into vertices, counter-clockwise = front
-  std::vector<Rgb> face_colors;   // empty, or (n_faces, 3); written by PLY only
+  std::vector<Rgb> face_colors;   // empty, or (n_faces, 3): read from PLY, written to PLY and glTF
+  std::vector<Rgb> vertex_colors; // empty, or (n_vertices, 3): read from and written to PLY, OBJ, glTF
 
   size_t n_vertices() const { return vertices.size(); }
   size_t n_faces() const { return faces.size(); }

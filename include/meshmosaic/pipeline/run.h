@@ -89,7 +89,10 @@ struct RunOptions {
   DType kv_dtype = DType::f32;    // KV caches of the model: f32 | f16
   std::string report_path;        // JSON report, written atomically
   std::string dump_dir;           // per-patch meshes and the label file
-  bool color_patches = false;     // PLY face colours per patch
+  bool color_patches = false;     // face colours per patch (PLY; glTF as COLOR_0)
+  // The input's vertex (or face) colours carried to the output's vertices from the nearest input
+  // surface point (PLY, OBJ and glTF keep them); not with color_patches.
+  bool keep_colors = false;
   const std::atomic<bool>* interrupt = nullptr;  // set by the app's SIGINT handler
   ProgressCallback progress;      // called after every stage and patch; the library prints nothing
 };

@@ -1,0 +1,18 @@
+// Colours of one surface carried to the points of another (`meshmosaic --keep-colors`).
+#pragma once
+
+#include <vector>
+
+#include "meshmosaic/mesh/mesh.h"
+
+namespace mm {
+
+// True when `mesh` has vertex colours or face colours.
+bool has_colors(const Mesh& mesh);
+
+// The colour of `surface` at the point of it nearest to each of `points` (exactly nearest, over
+// every triangle): interpolated between the triangle's vertex colours, or its face colour when
+// the surface has only those. (n_points, 3); empty when the surface has no colours or no faces.
+std::vector<Rgb> colors_at_nearest_points(const Mesh& surface, const std::vector<Vec3>& points);
+
+}  // namespace mm
