@@ -150,9 +150,9 @@ TEST(BatchRun, OutputDoesNotDependOnParallelPatches) {
   TempDir dir;
   {
     RunOptions o;
-    o.input_path = testing_util::data_path("spot.obj");
+    o.input_path = testing_util::data_path("teapot.obj");
     o.oracle = true;
-    o.patch_faces = 300;
+    o.patch_faces = 60;
     std::string first;
     for (int n : {1, 3, 8}) {
       o.parallel_patches = n;
@@ -166,16 +166,15 @@ TEST(BatchRun, OutputDoesNotDependOnParallelPatches) {
       EXPECT_EQ(bytes, first) << "oracle, " << n << " patches at once";
     }
   }
-  // The teapot in small patches: 63 patches in 28 waves of up to 5, split in chunks of 4 when one
-  // patch decodes at a time.
+  // The teapot in small patches, a few at a time.
   const std::string model = tiny_model(dir);
   for (int candidates : {1, 2}) {
     std::string first;
     size_t retried = 0;
     for (int n : {1, 8}) {
       RunOptions o = model_run(model, dir.file("model" + std::to_string(candidates) + "_" + std::to_string(n) + ".obj"));
-      o.input_path = testing_util::data_path("spot.obj");
-      o.patch_faces = 100;
+      o.input_path = testing_util::data_path("teapot.obj");
+      o.patch_faces = 30;
       o.max_patch_tokens = 40;
       o.candidates = candidates;
       o.parallel_patches = n;
