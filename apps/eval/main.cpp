@@ -25,7 +25,7 @@ int main(int argc, char** argv) {
   uint64_t seed = 0;
   int threads = 0;
   bool independent = false, as_json = false, as_csv = false;
-  app.add_option("REF", ref_path, "reference mesh (" + mm::mesh_extensions() + ")")->required();
+  app.add_option("REF", ref_path, "reference mesh or point cloud (" + mm::mesh_extensions() + ")")->required();
   app.add_option("GEN", gen_path, "generated mesh")->required();
   app.add_option("--samples", samples, "surface samples per mesh (default 100000)");
   app.add_option("--seed", seed, "sampling seed (default 0)");

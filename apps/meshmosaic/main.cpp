@@ -28,8 +28,8 @@ int main(int argc, char** argv) {
   mm::RunOptions o;
   std::string up = "y";
   CLI::App app{"meshmosaic: turn a reference shape into an artist mesh (MeshMosaic, local-to-global)"};
-  app.add_option("input", o.input_path, "input mesh (" + mm::mesh_extensions() + ")")->required();
-  app.add_option("output", o.output_path, "output mesh (" + mm::mesh_extensions() + ")")->required();
+  app.add_option("input", o.input_path, "input mesh or point cloud (" + mm::mesh_extensions() + ")")->required();
+  app.add_option("output", o.output_path, "output mesh (" + mm::mesh_extensions(true) + ")")->required();
   app.add_option("--model", o.model_path, "model file (.mmw); default: $MESHMOSAIC_MODEL, else the built-in demo model");
   app.add_flag("--oracle", o.oracle, "self-test: each patch's tokens come from the tokenizer, not the network");
   app.add_option("--segment", o.segment,
@@ -111,8 +111,10 @@ int main(int argc, char** argv) {
   if (!quiet) {
     mm::print_max_faces_stop(tool, *report, o.max_faces);
     mm::print_poor_fit_warning(tool, *report);
-    std::fprintf(stderr, "meshmosaic: %s: %zu faces -> %s: %zu faces in %zu patches, %.1fs (%zu boundary edges, %zu non-manifold edges), %s\n",
-                 o.input_path.c_str(), report->input_faces, o.output_path.c_str(), report->output_faces,
+    const bool cloud = report->input_points > 0;
+    std::fprintf(stderr, "meshmosaic: %s: %zu %s -> %s: %zu faces in %zu patches, %.1fs (%zu boundary edges, %zu non-manifold edges), %s\n",
+                 o.input_path.c_str(), cloud ? report->input_points : report->input_faces, cloud ? "points" : "faces",
+                 o.output_path.c_str(), report->output_faces,
                  report->patches_generated, report->total_seconds, report->boundary_edges, report->non_manifold_edges,
                  mm::fit_summary(*report).c_str());
   }

@@ -17,7 +17,7 @@ int main(int argc, char** argv) {
   mm::TokenizeToolOptions options;
   std::vector<std::string> decode;
   CLI::App app{"meshmosaic-tokenize: DeepMesh tokens of a mesh (bit-exact with DeepMesh's serializer), and back"};
-  app.add_option("input", options.input, "mesh to tokenize (" + mm::mesh_extensions() + ")");
+  app.add_option("input", options.input, "mesh to tokenize (" + mm::mesh_extensions(true) + ")");
   app.add_option("--out", options.out, "write the token ids to FILE instead of stdout");
   app.add_flag("--no-preprocess", options.no_preprocess,
                "coordinates are already in [-1, 1]: quantize only, keep vertex and face order");

@@ -19,7 +19,7 @@ int main(int argc, char** argv) {
   bool quiet = false;
   CLI::App app{"meshmosaic-trainset: per-patch training samples (segmentation, BFS order, boundary "
                "tokens, target tokens, point clouds), tokenized and packed as inference does"};
-  app.add_option("inputs", o.inputs, "input meshes (" + mm::mesh_extensions() + ")")->required();
+  app.add_option("inputs", o.inputs, "input meshes (" + mm::mesh_extensions(true) + ")")->required();
   app.add_option("--out", o.out, "training file to write (.bin)")->required();
   app.add_option("--draws", o.draws, "segmentations per input (each with its own seed)")->capture_default_str();
   app.add_option("--segment", segment, "random (the recipe), or auto | components | none: as inference cuts")

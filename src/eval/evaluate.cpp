@@ -9,6 +9,7 @@
 
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
+#include "meshmosaic/mesh/point_cloud.h"
 
 namespace mm {
 
@@ -119,6 +120,48 @@ Result<EvalReport> evaluate_named(const Mesh& ref, const Mesh& gen, const EvalOp
   return report;
 }
 
+// A point cloud as the reference: its own points (a seeded subset when it has more than the
+// samples asked for) with its normals, estimated when the file has none; no faces, no area.
+Result<EvalReport> evaluate_cloud_reference(PointCloud cloud, const Mesh& gen, const EvalOptions& options,
+                                            const std::string& gen_name) {
+  MM_RETURN_IF_ERROR(check_options(options));
+  if (Status status = check_topology(gen); !status.ok()) return prefixed(gen_name, status);
+  if (cloud.normals.empty()) estimate_normals(cloud);
+  BoundingBox box;
+  box.min = box.max = cloud.points[0];
+  for (const Vec3& p : cloud.points) {
+    box.min = box.min.cwiseMin(p);
+    box.max = box.max.cwiseMax(p);
+  }
+  EvalReport report;
+  report.options = options;
+  report.ref_transform = evaluation_transform(box, options.normalization);
+  report.gen_transform = options.frame == NormalizationFrame::reference
+                             ? report.ref_transform
+                             : evaluation_transform(referenced_box(gen), options.normalization);
+  std::vector<size_t> order(cloud.points.size());
+  std::iota(order.begin(), order.end(), size_t{0});
+  if (order.size() > options.samples) {
+    Rng rng(options.seed);
+    for (size_t i = 0; i < options.samples; ++i) std::swap(order[i], order[i + rng.below(order.size() - i)]);
+    order.resize(options.samples);
+  }
+  SurfaceSamples ref;
+  for (size_t i : order) {
+    ref.points.push_back(report.ref_transform.apply(cloud.points[i]));
+    ref.normals.push_back(cloud.normals[i]);
+    ref.face_ids.push_back(-1);
+  }
+  report.ref.vertices = cloud.points.size();
+  const uint64_t gen_seed = options.independent_samples ? mix64(options.seed ^ kGenStreamSalt) : options.seed;
+  Result<SurfaceSamples> gen_samples = prepare_side(gen, report.gen_transform, options.samples, gen_seed, &report.gen);
+  if (!gen_samples.ok()) return prefixed(gen_name, gen_samples.status());
+  MM_ASSIGN_OR_RETURN(SampleMetrics metrics, sample_metrics(ref, *gen_samples, options.metrics));
+  report.points = metrics.points;
+  report.edges = metrics.edges;
+  return report;
+}
+
 const char* yes_no(bool b) { return b ? "yes" : "no"; }
 
 std::string format(const char* fmt, double value) {
@@ -189,6 +232,12 @@ Result<EvalReport> evaluate_meshes(const Mesh& ref, const Mesh& gen, const EvalO
 Result<EvalReport> evaluate_files(const std::string& ref_path, const std::string& gen_path,
                                   const EvalOptions& options) {
   MM_RETURN_IF_ERROR(check_options(options));
+  MM_ASSIGN_OR_RETURN(const bool ref_is_cloud, is_point_cloud_file(ref_path));
+  if (ref_is_cloud) {
+    MM_ASSIGN_OR_RETURN(PointCloud ref, read_point_cloud(ref_path));
+    MM_ASSIGN_OR_RETURN(const Mesh gen, read_mesh(gen_path));
+    return evaluate_cloud_reference(std::move(ref), gen, options, gen_path);
+  }
   MM_ASSIGN_OR_RETURN(const Mesh ref, read_mesh(ref_path));
   MM_ASSIGN_OR_RETURN(const Mesh gen, read_mesh(gen_path));
   return evaluate_named(ref, gen, options, ref_path, gen_path);

@@ -24,14 +24,18 @@ constexpr MeshFormatInfo kFormats[] = {
     {MeshFormat::drc, ".drc", "Draco"},
     {MeshFormat::gltf, ".gltf", "glTF 2.0 (JSON, external or embedded buffers)"},
     {MeshFormat::glb, ".glb", "glTF 2.0 binary"},
+    {MeshFormat::xyz, ".xyz", "point cloud text (x y z [nx ny nz])", true},
+    {MeshFormat::pts, ".pts", "point cloud text (optional count line, then x y z [nx ny nz])", true},
+    {MeshFormat::npy, ".npy", "point cloud NumPy array (N x 3 or N x 6, float32 or float64)", true},
 };
 }  // namespace
 
 std::span<const MeshFormatInfo> mesh_formats() { return kFormats; }
 
-std::string mesh_extensions() {
+std::string mesh_extensions(bool writable) {
   std::string out;
-  for (const MeshFormatInfo& f : kFormats) (out += out.empty() ? "" : " ") += f.extension;
+  for (const MeshFormatInfo& f : kFormats)
+    if (!writable || !f.points_only) (out += out.empty() ? "" : " ") += f.extension;
   return out;
 }
 
@@ -153,6 +157,9 @@ Result<Mesh> read_mesh_data(std::string_view data, MeshFormat format, const std:
       case MeshFormat::drc: status = mesh_io::read_drc(path, data, mesh, options); break;
       case MeshFormat::gltf: status = mesh_io::read_gltf(path, data, false, mesh, options); break;
       case MeshFormat::glb: status = mesh_io::read_gltf(path, data, true, mesh, options); break;
+      case MeshFormat::xyz:
+      case MeshFormat::pts:
+      case MeshFormat::npy: return input_error(path + ": a point cloud format, with no faces to read as a mesh");
     }
   } catch (const std::bad_alloc&) {
     return input_error(path + ": out of memory while reading (file too large?)");
@@ -165,7 +172,11 @@ Result<Mesh> read_mesh_data(std::string_view data, MeshFormat format, const std:
 }
 
 Status check_output_path(const std::string& path) {
-  MM_RETURN_IF_ERROR(mesh_format_from_path(path).status());
+  MM_ASSIGN_OR_RETURN(const MeshFormat format, mesh_format_from_path(path));
+  for (const MeshFormatInfo& f : kFormats)
+    if (f.format == format && f.points_only)
+      return input_error(path + ": " + std::string(f.extension) + " holds point clouds, which are read, not written (write one of " +
+                         mesh_extensions(true) + ")");
   return check_output_file(path);
 }
 
@@ -188,6 +199,9 @@ Status write_mesh(const std::string& path, const Mesh& mesh, const WriteOptions&
         MM_ASSIGN_OR_RETURN(bytes, mesh_io::write_gltf(mesh, format == MeshFormat::glb, options));
         break;
       }
+      case MeshFormat::xyz:
+      case MeshFormat::pts:
+      case MeshFormat::npy: return internal_error(path + ": point cloud formats are not written");  // check_output_path refused it
     }
   } catch (const std::bad_alloc&) {
     return internal_error(path + ": out of memory while encoding the mesh");

@@ -100,7 +100,9 @@ inline void append_number(std::string& out, double v) {
 
 // Format readers and writers (one per file format).
 Status read_obj(const std::string& path, std::string_view text, Mesh& mesh, const ReadOptions& options);
-Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options);
+// `normals`: when given, the vertex element's nx, ny, nz (if it has them) are read into it.
+Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options,
+                std::vector<Vec3>* normals = nullptr);
 Status read_off(const std::string& path, std::string_view text, Mesh& mesh, const ReadOptions& options);
 Status read_stl(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options);
 Status read_drc(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options);

@@ -111,7 +111,8 @@ Status ply_error(const std::string& path, const std::string& what) { return inpu
 
 }  // namespace
 
-Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options) {
+Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, const ReadOptions& options,
+                std::vector<Vec3>* normals) {
   TextCursor cursor(data);
   std::string_view line;
   if (!cursor.next_line(line) || line != "ply") return ply_error(path, "not a PLY file (missing 'ply' magic)");
@@ -189,12 +190,15 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
     if (min_item_bytes > 0 && element.count > reader.remaining() / min_item_bytes)
       return ply_error(path, "truncated PLY file: " + shown + " element claims " +
                                  std::to_string(element.count) + " items");
-    int xyz[3] = {-1, -1, -1}, rgb[3] = {-1, -1, -1}, index_prop = -1;
+    int xyz[3] = {-1, -1, -1}, rgb[3] = {-1, -1, -1}, nxyz[3] = {-1, -1, -1}, index_prop = -1;
     for (size_t k = 0; k < element.properties.size(); ++k) {
       const std::string& name = element.properties[k].name;
       if (is_vertex && name == "x") xyz[0] = static_cast<int>(k);
       if (is_vertex && name == "y") xyz[1] = static_cast<int>(k);
       if (is_vertex && name == "z") xyz[2] = static_cast<int>(k);
+      if (is_vertex && name == "nx") nxyz[0] = static_cast<int>(k);
+      if (is_vertex && name == "ny") nxyz[1] = static_cast<int>(k);
+      if (is_vertex && name == "nz") nxyz[2] = static_cast<int>(k);
       if (is_face && element.properties[k].is_list && (name == "vertex_indices" || name == "vertex_index"))
         index_prop = static_cast<int>(k);
       if ((is_face || is_vertex) && !element.properties[k].is_list) {
@@ -217,6 +221,8 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
       if (t == PlyType::f32 || t == PlyType::f64) color_scale[a] = 255.0;
     }
     if (has_colors && is_vertex) mesh.vertex_colors.reserve(element.count);
+    const bool has_normals = normals && is_vertex && nxyz[0] >= 0 && nxyz[1] >= 0 && nxyz[2] >= 0;
+    if (has_normals) normals->reserve(element.count);
     uint64_t item = 0;
     const auto read_error = [&] {
       if (reader.non_finite())
@@ -224,7 +230,7 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
       return ply_error(path, "truncated PLY file in " + shown);
     };
     for (; item < element.count; ++item) {
-      Vec3 p = Vec3::Zero();
+      Vec3 p = Vec3::Zero(), n = Vec3::Zero();
       Rgb color = {0, 0, 0};
       corners.clear();
       for (size_t k = 0; k < element.properties.size(); ++k) {
@@ -249,6 +255,7 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
           if (!reader.read(prop.type, value)) return read_error();
           for (int a = 0; a < 3; ++a) {
             if (static_cast<int>(k) == xyz[a]) p[a] = value;
+            if (static_cast<int>(k) == nxyz[a]) n[a] = value;
             if (has_colors && static_cast<int>(k) == rgb[a])
               color[a] = static_cast<uint8_t>(std::lround(std::clamp(value * color_scale[a], 0.0, 255.0)));
           }
@@ -257,6 +264,7 @@ Status read_ply(const std::string& path, std::string_view data, Mesh& mesh, cons
       if (is_vertex) {
         mesh.vertices.push_back(p);
         if (has_colors) mesh.vertex_colors.push_back(color);
+        if (has_normals) normals->push_back(n);
       }
       if (is_face) {
         if (corners.size() < 3) return ply_error(path, "face " + std::to_string(item) + " has fewer than 3 corners");

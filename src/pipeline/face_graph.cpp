@@ -1,8 +1,24 @@
 #include "meshmosaic/pipeline/face_graph.h"
 
+#include <nanoflann.hpp>
+
 #include <algorithm>
 
 namespace mm {
+
+namespace {
+
+struct CentroidCloud {
+  const std::vector<Vec3>& points;
+  size_t kdtree_get_point_count() const { return points.size(); }
+  double kdtree_get_pt(size_t i, size_t dim) const { return points[i][dim]; }
+  template <class Box>
+  bool kdtree_get_bbox(Box&) const { return false; }
+};
+using CentroidTree =
+    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CentroidCloud>, CentroidCloud, 3, uint32_t>;
+
+}  // namespace
 
 FaceGraph build_face_graph(const Mesh& mesh) {
   const size_t n = mesh.faces.size();
@@ -65,6 +81,52 @@ FaceGraph build_face_graph(const Mesh& mesh) {
     link.concave = g.normals[p.f].dot(g.centroids[p.g] - g.centroids[p.f]) > 1e-12 * (1.0 + p.length);
     g.links.push_back(link);
     ++g.offsets[p.f + 1];
+  }
+  for (size_t f = 0; f < n; ++f) g.offsets[f + 1] += g.offsets[f];
+  return g;
+}
+
+FaceGraph build_point_graph(const Mesh& elements, const std::vector<Vec3>& normals, int k) {
+  const size_t n = elements.faces.size();
+  FaceGraph g;
+  g.centroids.resize(n);
+  g.areas.resize(n);
+  g.normals = normals;
+  for (size_t f = 0; f < n; ++f) {
+    const Face& t = elements.faces[f];
+    g.centroids[f] = (elements.vertices[t[0]] + elements.vertices[t[1]] + elements.vertices[t[2]]) / 3.0;
+    g.areas[f] = face_area(elements, f);
+  }
+  g.offsets.assign(n + 1, 0);
+  if (n < 2) return g;
+  const size_t neighbours = std::min<size_t>(static_cast<size_t>(std::max(k, 1)) + 1, n);
+  CentroidCloud cloud{g.centroids};
+  CentroidTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  tree.buildIndex();
+  std::vector<std::pair<int32_t, int32_t>> pairs;
+  pairs.reserve(2 * n * neighbours);
+  std::vector<uint32_t> ids(neighbours);
+  std::vector<double> d2(neighbours);
+  for (size_t f = 0; f < n; ++f) {
+    const size_t found = tree.knnSearch(g.centroids[f].data(), neighbours, ids.data(), d2.data());
+    for (size_t j = 0; j < found; ++j)
+      if (ids[j] != f) {
+        pairs.emplace_back(static_cast<int32_t>(f), static_cast<int32_t>(ids[j]));
+        pairs.emplace_back(static_cast<int32_t>(ids[j]), static_cast<int32_t>(f));
+      }
+  }
+  std::sort(pairs.begin(), pairs.end());
+  pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());
+  g.links.reserve(pairs.size());
+  for (const auto& [a, b] : pairs) {
+    FaceLink link;
+    link.face = b;
+    const double distance = (g.centroids[b] - g.centroids[a]).norm();
+    link.edge_length = static_cast<float>(0.5 * distance);
+    link.cos_dihedral = static_cast<float>(g.normals[a].dot(g.normals[b]));
+    link.concave = g.normals[a].dot(g.centroids[b] - g.centroids[a]) > 1e-12 * (1.0 + distance);
+    g.links.push_back(link);
+    ++g.offsets[a + 1];
   }
   for (size_t f = 0; f < n; ++f) g.offsets[f + 1] += g.offsets[f];
   return g;

@@ -10,8 +10,10 @@
 
 namespace mm {
 
-std::vector<PatchInfo> describe_patches(const Mesh& mesh, const std::vector<int32_t>& labels, int32_t n_patches) {
-  const FaceGraph g = build_face_graph(mesh);
+std::vector<PatchInfo> describe_patches(const Mesh& mesh, const std::vector<int32_t>& labels, int32_t n_patches,
+                                        const FaceGraph* graph) {
+  const FaceGraph own = graph ? FaceGraph{} : build_face_graph(mesh);
+  const FaceGraph& g = graph ? *graph : own;
   std::vector<PatchInfo> patches(n_patches);
   std::vector<double> area(n_patches, 0.0);
   std::vector<std::set<int32_t>> neighbours(n_patches);

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 
 #include "meshmosaic/core/atomic_file.h"
 #include "meshmosaic/core/printable.h"
@@ -14,9 +15,11 @@
 #include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/colors.h"
 #include "meshmosaic/mesh/io.h"
+#include "meshmosaic/mesh/point_cloud.h"
 #include "meshmosaic/mesh/preprocess.h"
 #include "meshmosaic/pipeline/assemble.h"
 #include "meshmosaic/pipeline/boundary.h"
+#include "meshmosaic/pipeline/face_graph.h"
 #include "meshmosaic/pipeline/order.h"
 #include "meshmosaic/pipeline/schedule.h"
 #include "meshmosaic/tokenizer/detokenizer.h"
@@ -97,11 +100,46 @@ Rgb patch_color(int32_t patch) {
 
 // The input, cleaned, in the shape frame ([-0.95, 0.95] on its longest side).
 struct Shape {
-  Mesh mesh;
+  Mesh mesh;                     // a point cloud's surface elements (one face per point, mesh/point_cloud.h)
   SimilarityTransform to_shape;  // input frame -> shape frame
   CleanReport cleaned;           // with the input face of every kept face (labels files count those)
   bool closed = false;           // no edge with one face
+  std::optional<FaceGraph> point_graph;  // a point cloud's: segmentation and order use it
 };
+
+// A point cloud needs this many points at least: normals come from 16 neighbours, and a patch
+// from a few dozen points.
+constexpr size_t kMinCloudPoints = 64;
+
+// A point cloud becomes surface elements, so that every stage that samples or measures the input
+// works on it unchanged; segmentation and ordering follow its neighbour graph.
+Result<Shape> load_cloud(const RunOptions& o, RunReport& report) {
+  if (o.oracle) return usage_error("--oracle needs an input with faces; " + o.input_path + " is a point cloud");
+  if (o.fallback == Fallback::decimate)
+    return usage_error("--fallback decimate needs an input with faces; " + o.input_path + " is a point cloud");
+  MM_ASSIGN_OR_RETURN(PointCloud cloud, read_point_cloud(o.input_path));
+  if (cloud.points.size() < kMinCloudPoints)
+    return input_error(o.input_path + ": " + std::to_string(cloud.points.size()) + " points; a point cloud needs " +
+                       std::to_string(kMinCloudPoints) + " at least");
+  const bool estimated = cloud.normals.empty();
+  if (estimated) estimate_normals(cloud);
+  report.input_vertices = report.input_points = cloud.points.size();
+  report.input_notes.push_back(o.input_path + ": a point cloud of " + std::to_string(cloud.points.size()) + " points" +
+                               (estimated ? ", normals estimated" : ""));
+  Shape shape;
+  shape.mesh = surface_elements(cloud);
+  if (o.keep_colors && !cloud.colors.empty())
+    for (const Rgb& c : cloud.colors) shape.mesh.vertex_colors.insert(shape.mesh.vertex_colors.end(), 3, c);
+  if (o.keep_colors && !has_colors(shape.mesh))
+    report.input_notes.push_back(o.input_path + ": has no colours; --keep-colors keeps none");
+  shape.cleaned = clean_mesh(shape.mesh);
+  shape.to_shape = normalization_transform(bounding_box(shape.mesh), 0.95);
+  apply_transform(shape.mesh, shape.to_shape);
+  std::vector<Vec3> normals;
+  for (int32_t f : shape.cleaned.input_face) normals.push_back(cloud.normals[f]);
+  shape.point_graph = build_point_graph(shape.mesh, normals);
+  return shape;
+}
 
 Result<std::unique_ptr<PatchGenerator>> open_generator(const RunOptions& o, const GeneratorFactory& make_generator) {
   if (o.oracle) return make_oracle_generator();
@@ -111,6 +149,8 @@ Result<std::unique_ptr<PatchGenerator>> open_generator(const RunOptions& o, cons
 
 Result<Shape> load_shape(const RunOptions& o, RunReport& report) {
   Shape shape;
+  MM_ASSIGN_OR_RETURN(const bool cloud, is_point_cloud_file(o.input_path));
+  if (cloud) return load_cloud(o, report);
   ReadOptions read_options;
   read_options.notes = &report.input_notes;
   MM_ASSIGN_OR_RETURN(shape.mesh, read_mesh(o.input_path, read_options));
@@ -127,8 +167,9 @@ Result<Shape> load_shape(const RunOptions& o, RunReport& report) {
 }
 
 Result<Segmentation> segment_shape(const RunOptions& o, const Shape& shape, const SegmentOptions& segment_options) {
+  const FaceGraph* graph = shape.point_graph ? &*shape.point_graph : nullptr;
   MM_ASSIGN_OR_RETURN(Segmentation segmentation, segment_mesh(shape.mesh, segment_options, shape.cleaned.input_face,
-                                                              shape.cleaned.n_input_faces));
+                                                              shape.cleaned.n_input_faces, graph));
   if (!o.dump_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(o.dump_dir, ec);
@@ -155,9 +196,11 @@ struct Plan {
   PatchSchedule schedule;      // parents and waves
 };
 
-Plan order_patches(const Mesh& mesh, const Segmentation& segmentation, int up_axis, double margin) {
+Plan order_patches(const Shape& shape, const Segmentation& segmentation, int up_axis, double margin) {
+  const Mesh& mesh = shape.mesh;
   Plan plan;
-  plan.patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches);
+  plan.patches = describe_patches(mesh, segmentation.labels, segmentation.n_patches,
+                                  shape.point_graph ? &*shape.point_graph : nullptr);
   plan.order = bfs_patch_order(plan.patches, up_axis);
   plan.schedule = schedule_patches(mesh, plan.patches, plan.order, margin);
   return plan;
@@ -498,7 +541,7 @@ const char* RunReport::fit_words() const {
 nlohmann::json RunReport::to_json() const {
   nlohmann::json j;
   j["generator"] = generator;
-  j["input"] = {{"vertices", input_vertices}, {"faces", input_faces}, {"notes", input_notes}};
+  j["input"] = {{"vertices", input_vertices}, {"faces", input_faces}, {"points", input_points}, {"notes", input_notes}};
   j["output"] = {{"vertices", output_vertices}, {"faces", output_faces}, {"boundary_edges", boundary_edges},
                  {"non_manifold_edges", non_manifold_edges}};
   j["patches_total"] = patches_total;
@@ -576,7 +619,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
   timer.end(RunStage::segment, report.segment_seconds);
 
   MM_ASSIGN_OR_RETURN(const PatchContext context, make_patch_context(o, shape, *generator));
-  const Plan plan = order_patches(shape.mesh, segmentation, o.up_axis, context.boundary.margin);
+  const Plan plan = order_patches(shape, segmentation, o.up_axis, context.boundary.margin);
   report.patches_total = plan.patches.size();
   report.waves = plan.schedule.waves.size();
   timer.set_patches_total(plan.patches.size());

@@ -44,7 +44,8 @@ int32_t compact_labels(std::vector<int32_t>& labels) {
 }  // namespace
 
 Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& options,
-                                  const std::vector<int32_t>& input_face, size_t n_input_faces) {
+                                  const std::vector<int32_t>& input_face, size_t n_input_faces,
+                                  const FaceGraph* graph) {
   if (options.patch_faces < 1) return usage_error("--patch-faces must be at least 1");
   if (options.up_axis < 0 || options.up_axis > 2) return usage_error("--up must be x, y or z");
   if (mesh.faces.empty()) return input_error("no faces to segment");
@@ -53,7 +54,9 @@ Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& option
                   [&](int32_t f) { return f < 0 || static_cast<size_t>(f) >= n_input_faces; }))
     return internal_error("segment_mesh: the face map does not fit the mesh and the input face count");
   const int min_faces = options.min_patch_faces > 0 ? options.min_patch_faces : std::max(8, options.patch_faces / 20);
-  const FaceGraph g = build_face_graph(mesh);
+  if (graph && graph->n_faces() != mesh.n_faces()) return internal_error("segment_mesh: the graph does not fit the mesh");
+  const FaceGraph own = graph ? FaceGraph{} : build_face_graph(mesh);
+  const FaceGraph& g = graph ? *graph : own;
   Segmentation result;
   switch (options.mode) {
     case SegmentMode::none:

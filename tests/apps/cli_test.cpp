@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "meshmosaic/mesh/io.h"
+#include "meshmosaic/mesh/preprocess.h"
 
 namespace mm {
 namespace {
@@ -205,6 +206,103 @@ TEST(MeshmosaicCli, KeepColorsCarriesVertexColours) {
   EXPECT_NE(plain.err.find("has no vertex or face colours; --keep-colors keeps none"), std::string::npos) << plain.err;
 }
 
+// Point clouds in: points sampled from spot (as .xyz with normals, a PLY of vertices only, a
+// .npy) run through the pipeline with a tiny model, segmented over their neighbour graph in
+// patches of at most --patch-faces points; the demo model runs on one too. What needs faces
+// (--oracle, --fallback decimate) is a usage error; too few points an input error.
+TEST(MeshmosaicCli, PointCloudsIn) {
+  TempDir dir;
+  auto spot = read_mesh(testing_util::data_path("spot.obj"));
+  ASSERT_TRUE(spot.ok());
+  auto samples = sample_surface(*spot, 6000, 11);
+  ASSERT_TRUE(samples.ok());
+  std::string xyz, ply = "ply\nformat ascii 1.0\nelement vertex 6000\nproperty double x\nproperty double y\n"
+                         "property double z\nend_header\n";
+  std::vector<float> npy_values;
+  for (size_t i = 0; i < samples->points.size(); ++i) {
+    const Vec3& p = samples->points[i];
+    const Vec3& n = samples->normals[i];
+    char line[256];
+    std::snprintf(line, sizeof(line), "%.17g %.17g %.17g %.17g %.17g %.17g\n", p.x(), p.y(), p.z(), n.x(), n.y(), n.z());
+    xyz += line;
+    std::snprintf(line, sizeof(line), "%.17g %.17g %.17g\n", p.x(), p.y(), p.z());
+    ply += line;
+    for (int a = 0; a < 3; ++a) npy_values.push_back(static_cast<float>(p[a]));
+  }
+  testing_util::write_bytes(dir.file("spot.xyz"), xyz);
+  testing_util::write_bytes(dir.file("spot.ply"), ply);
+  std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': (6000, 3), }";
+  while ((10 + header.size() + 1) % 64) header += ' ';
+  header += '\n';
+  std::string npy = std::string("\x93NUMPY\x01\x00", 8);
+  const uint16_t header_length = static_cast<uint16_t>(header.size());
+  npy.append(reinterpret_cast<const char*>(&header_length), 2);
+  npy += header;
+  npy.append(reinterpret_cast<const char*>(npy_values.data()), npy_values.size() * sizeof(float));
+  testing_util::write_bytes(dir.file("spot.npy"), npy);
+
+  const std::string model = make_tiny_model(dir);
+  ASSERT_FALSE(model.empty());
+  for (const char* input : {"spot.xyz", "spot.ply", "spot.npy"}) {
+    const std::string report_path = dir.file(std::string(input) + ".json");
+    const RunResult r = run("meshmosaic --model " + model + " --max-patch-tokens 60 --patch-faces 1000 --threads 1 " +
+                                dir.file(input) + " " + dir.file("out.obj") + " --report " + report_path, dir);
+    ASSERT_EQ(r.exit_code, 0) << input << ": " << r.err;
+    EXPECT_NE(r.err.find("a point cloud of 6000 points"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find("normals estimated") != std::string::npos, std::string(input) != "spot.xyz") << r.err;
+    const auto report = nlohmann::json::parse(testing_util::read_bytes(report_path));
+    EXPECT_EQ(report["input"]["points"], 6000);
+    EXPECT_GE(report["patches_total"].get<size_t>(), 6u);
+    for (const auto& p : report["patches"]) EXPECT_LE(p["input_faces"].get<int>(), 1000) << input;
+    auto out = read_mesh(dir.file("out.obj"));
+    ASSERT_TRUE(out.ok()) << out.status().message();
+    EXPECT_GT(out->n_faces(), 0u);
+  }
+  // The demo model, random segmentation.
+  const RunResult demo = run("meshmosaic --segment random --max-patch-tokens 120 -q " + dir.file("spot.ply") + " " +
+                                 dir.file("demo.glb"), dir, "MESHMOSAIC_MODEL=");
+  ASSERT_EQ(demo.exit_code, 0) << demo.err;
+  auto demo_out = read_mesh(dir.file("demo.glb"));
+  ASSERT_TRUE(demo_out.ok()) << demo_out.status().message();
+  EXPECT_GT(demo_out->n_faces(), 0u);
+
+  for (const std::string& bad : {std::string("--oracle"), "--model " + model + " --fallback decimate"}) {
+    const RunResult r = run("meshmosaic " + bad + " " + dir.file("spot.xyz") + " " + dir.file("bad.obj"), dir);
+    EXPECT_EQ(r.exit_code, 1) << bad << ": " << r.err;
+    EXPECT_EQ(count_lines(r.err), 1u) << r.err;
+    EXPECT_NE(r.err.find("needs an input with faces"), std::string::npos) << r.err;
+  }
+  testing_util::write_bytes(dir.file("few.xyz"), "0 0 0\n1 0 0\n0 1 0\n0 0 1\n");
+  const RunResult few = run("meshmosaic --model " + model + " " + dir.file("few.xyz") + " " + dir.file("few.obj"), dir);
+  EXPECT_EQ(few.exit_code, 2) << few.err;
+  EXPECT_NE(few.err.find("4 points; a point cloud needs 64 at least"), std::string::npos) << few.err;
+  EXPECT_FALSE(std::filesystem::exists(dir.file("few.obj")));
+
+  // A point cloud as the evaluation's reference: spot against as many of its own samples (another
+  // stream than the evaluation's) as the evaluation takes fits as well as two samplings of it.
+  auto dense = sample_surface(*spot, 100000, 12);
+  ASSERT_TRUE(dense.ok());
+  std::string dense_text;
+  for (const Vec3& p : dense->points) {
+    char line[96];
+    std::snprintf(line, sizeof(line), "%.9g %.9g %.9g\n", p.x(), p.y(), p.z());
+    dense_text += line;
+  }
+  testing_util::write_bytes(dir.file("dense.xyz"), dense_text);
+  const RunResult eval = run("meshmosaic-eval --json " + dir.file("dense.xyz") + " " + testing_util::data_path("spot.obj"), dir);
+  ASSERT_EQ(eval.exit_code, 0) << eval.err;
+  const auto metrics = nlohmann::json::parse(eval.out);
+  EXPECT_EQ(metrics["reference"]["faces"], 0);
+  const RunResult twice = run("meshmosaic-eval --json --independent-samples " + testing_util::data_path("spot.obj") +
+                                  " " + testing_util::data_path("spot.obj"), dir);
+  ASSERT_EQ(twice.exit_code, 0) << twice.err;
+  const auto sampled = nlohmann::json::parse(twice.out);
+  for (const char* metric : {"f1", "nc", "cd_l1"})
+    EXPECT_NEAR(metrics["metrics"][metric].get<double>(), sampled["metrics"][metric].get<double>(),
+                0.02 * sampled["metrics"][metric].get<double>())
+        << metric;
+}
+
 // One list of formats: --formats, every app's help and the README's format table agree with it.
 TEST(MeshmosaicCli, OneListOfFormats) {
   TempDir dir;
@@ -218,7 +316,7 @@ TEST(MeshmosaicCli, OneListOfFormats) {
   }
   for (const char* app : {"meshmosaic", "meshmosaic-eval", "meshmosaic-tokenize", "meshmosaic-trainset"}) {
     const RunResult help = run(std::string(app) + " --help", dir);
-    EXPECT_NE(help.out.find(mesh_extensions()), std::string::npos) << app;
+    EXPECT_NE(help.out.find(mesh_extensions(true)), std::string::npos) << app;
     EXPECT_EQ(run(std::string(app) + " --formats", dir).out, formats.out) << app;
   }
 }
@@ -521,8 +619,9 @@ TEST(MeshmosaicCli, BadInputAndUsageGetOneLineErrorsAndNoOutput) {
       {"missing_model", spot + " " + out + " --model " + dir.file("missing.mmw"), 3, "missing.mmw"},
       {"junk_model", spot + " " + out + " --model " + dir.file("junk.mmw"), 3, "junk.mmw"},
       {"missing_input", dir.file("missing.obj") + " " + out + o, 2, "no such file"},
-      {"unknown_input_extension", dir.file("in.xyz") + " " + out + o, 2, "unknown mesh extension"},
-      {"unknown_output_extension", spot + " " + dir.file("out.xyz") + o, 2, "unknown mesh extension"},
+      {"unknown_input_extension", dir.file("in.abc") + " " + out + o, 2, "unknown mesh extension"},
+      {"unknown_output_extension", spot + " " + dir.file("out.abc") + o, 2, "unknown mesh extension"},
+      {"point_cloud_output", spot + " " + dir.file("out.xyz") + o, 2, "holds point clouds, which are read, not written"},
       {"output_dir_missing", spot + " " + dir.file("nodir/out.obj") + o, 2, "output directory does not exist"},
       {"empty_input", dir.file("empty.obj") + " " + out + o, 2, "empty file"},
       {"garbage_input", dir.file("junk.stl") + " " + out + o, 2, "junk.stl"},

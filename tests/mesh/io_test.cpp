@@ -195,7 +195,8 @@ std::vector<BadCase> bad_cases() {
   good_ply.append(reinterpret_cast<const char*>(idx), sizeof(idx));
   std::vector<BadCase> cases = {
       {"empty", "e.obj", "", "empty file"},
-      {"unknown_extension", "m.xyz", "v 0 0 0\n", "unknown mesh extension"},
+      {"unknown_extension", "m.xyzw", "v 0 0 0\n", "unknown mesh extension"},
+      {"point_cloud_as_mesh", "m.xyz", "0 0 0\n", "a point cloud format, with no faces"},
       {"garbage_obj", "g.obj", "v 0 zero 0\nf 1 2 3\n", "malformed vertex"},
       {"garbage_ply", "g.ply", std::string("\x89PNG\r\n\x1a\n garbage", 17), "not a PLY file"},
       {"garbage_off", "g.off", "hello world\n", "not an OFF file"},

@@ -173,7 +173,7 @@ TEST_F(TokenizeApp, ErrorsAreOneLineWithTheDocumentedCode) {
       {data("boat.obj") + " --out " + file("nodir/x.tokens"), 2, "does not exist"},
       {"--decode " + file("letters.tokens") + " " + file("x.obj"), 2, "not an integer: 'three'"},
       {"--decode " + file("missing.tokens") + " " + file("x.obj"), 2, "missing.tokens"},
-      {"--decode " + data("golden/boat.tokens") + " " + file("x.xyz"), 2, "extension"},
+      {"--decode " + data("golden/boat.tokens") + " " + file("x.abc"), 2, "extension"},
       {"--decode " + data("golden/boat.tokens"), 1, "--decode"},
       {data("boat.obj") + " --decode " + data("golden/boat.tokens") + " " + file("x.obj"), 1, "not both"},
       {data("boat.obj") + " --swap-xz", 1, "--decode only"},

@@ -80,7 +80,8 @@ Status check_evaluable(const Mesh& mesh);
 // samples outside [1, kMaxEvalSamples] or non-positive thresholds.
 Result<EvalReport> evaluate_meshes(const Mesh& ref, const Mesh& gen, const EvalOptions& options = {});
 
-// Reads both files and evaluates them. Errors name the file: "<path>: <problem>".
+// Reads both files and evaluates them. Errors name the file: "<path>: <problem>". The reference
+// may be a point cloud (mesh/point_cloud.h): its points and normals stand for its samples.
 Result<EvalReport> evaluate_files(const std::string& ref_path, const std::string& gen_path,
                                   const EvalOptions& options = {});
 

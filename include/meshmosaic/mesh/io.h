@@ -16,17 +16,19 @@
 
 namespace mm {
 
-enum class MeshFormat { obj, ply, off, stl, drc, gltf, glb };
+enum class MeshFormat { obj, ply, off, stl, drc, gltf, glb, xyz, pts, npy };
 
 // The one list of formats: help texts, the README and examples/run-dataset.sh agree with it.
 struct MeshFormatInfo {
   MeshFormat format;
   std::string_view extension;  // ".obj"
   std::string_view name;       // "Wavefront OBJ"
+  bool points_only = false;    // a point cloud format (mesh/point_cloud.h): read, never written
 };
 std::span<const MeshFormatInfo> mesh_formats();
-// The extensions, space-separated: ".obj .ply .off .stl .drc .gltf .glb".
-std::string mesh_extensions();
+// The extensions, space-separated: ".obj .ply .off .stl .drc .gltf .glb .xyz .pts .npy";
+// `writable`: only those a mesh can be written to.
+std::string mesh_extensions(bool writable = false);
 
 // From the file extension (case-insensitive). Error names the path.
 Result<MeshFormat> mesh_format_from_path(const std::string& path);

@@ -1,5 +1,5 @@
-// The dual graph of a triangle mesh: faces are nodes, faces sharing an edge are neighbours.
-// Used by segmentation and patch ordering.
+// The dual graph of a triangle mesh: faces are nodes, faces sharing an edge are neighbours; for a
+// point cloud, the graph of nearest neighbours. Used by segmentation and patch ordering.
 #pragma once
 
 #include <cstdint>
@@ -28,5 +28,11 @@ struct FaceGraph {
 
 // Links are sorted by neighbour index, so the graph and everything built on it is deterministic.
 FaceGraph build_face_graph(const Mesh& mesh);
+
+// The graph of a point cloud's surface elements (mesh/point_cloud.h, one face per point): each
+// face is linked to the faces of its `k` nearest points, both ways; a link's length is half the
+// points' distance (what a shared edge of faces that size would be), its dihedral and concavity
+// come from the points' normals as a mesh's come from its faces'.
+FaceGraph build_point_graph(const Mesh& elements, const std::vector<Vec3>& normals, int k = 8);
 
 }  // namespace mm

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "meshmosaic/mesh/mesh.h"
+#include "meshmosaic/pipeline/face_graph.h"
 
 namespace mm {
 
@@ -17,7 +18,9 @@ struct PatchInfo {
 };
 
 // Faces, centroids and adjacency of every patch (labels 0..n_patches-1).
-std::vector<PatchInfo> describe_patches(const Mesh& mesh, const std::vector<int32_t>& labels, int32_t n_patches);
+// `graph`: the graph the labels were made on when it is not the mesh's dual graph (face_graph.h).
+std::vector<PatchInfo> describe_patches(const Mesh& mesh, const std::vector<int32_t>& labels, int32_t n_patches,
+                                        const FaceGraph* graph = nullptr);
 
 // BFS order. `up_axis` 0, 1 or 2: "lowest" compares the centroid on the up axis first, then on the
 // remaining axes in x, y, z order (the rule segmentation starts its splits from too). Neighbours

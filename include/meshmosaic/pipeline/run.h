@@ -132,6 +132,7 @@ struct RunReport {
   std::vector<PatchReport> patches;
   std::string generator;
   size_t input_vertices = 0, input_faces = 0;
+  size_t input_points = 0;  // a point cloud's (its input_faces are 0)
   std::vector<std::string> input_notes;  // what the reader skipped on purpose (ReadOptions::notes)
   size_t output_vertices = 0, output_faces = 0;
   size_t patches_total = 0, patches_generated = 0;

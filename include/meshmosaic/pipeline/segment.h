@@ -8,6 +8,7 @@
 
 #include "meshmosaic/core/status.h"
 #include "meshmosaic/mesh/mesh.h"
+#include "meshmosaic/pipeline/face_graph.h"
 
 namespace mm {
 
@@ -39,8 +40,10 @@ struct Segmentation {
 // what a labels file counts. Errors: options out of range (usage); no faces, labels file
 // missing, malformed or not of n_input_faces labels (bad_input: the message names the file, and
 // the line when one line is at fault).
+// `graph`: the graph to segment instead of the mesh's dual graph (a point cloud's, face_graph.h).
 Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& options,
-                                  const std::vector<int32_t>& input_face, size_t n_input_faces);
+                                  const std::vector<int32_t>& input_face, size_t n_input_faces,
+                                  const FaceGraph* graph = nullptr);
 // The same for a mesh whose faces are the input's (cleaning dropped none).
 Result<Segmentation> segment_mesh(const Mesh& mesh, const SegmentOptions& options);
 
