@@ -1,24 +1,14 @@
 #include "meshmosaic/mesh/colors.h"
 
-#include <nanoflann.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
+#include "meshmosaic/mesh/kd_tree.h"
+
 namespace mm {
 
 namespace {
-
-struct Centroids {
-  std::vector<Vec3> points;  // (n_faces, 3), of the faces the tree holds
-  size_t kdtree_get_point_count() const { return points.size(); }
-  double kdtree_get_pt(size_t i, size_t dim) const { return points[i][dim]; }
-  template <class Box>
-  bool kdtree_get_bbox(Box&) const { return false; }
-};
-using CentroidTree =
-    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Centroids>, Centroids, 3, uint32_t>;
 
 // The point of triangle (a, b, c) nearest to p, as barycentric weights of a, b, c (the regions
 // of the triangle's vertices, edges and face in turn).
@@ -78,17 +68,18 @@ std::vector<Rgb> colors_at_nearest_points(const Mesh& surface, const std::vector
   const size_t cut = n_faces - 1 - n_faces / 100;
   std::nth_element(sorted_reach.begin(), sorted_reach.begin() + cut, sorted_reach.end());
   const double small_reach = sorted_reach[cut];
-  Centroids small;
+  std::vector<Vec3> small_centroids;
   std::vector<uint32_t> small_face, large_face;
   for (size_t f = 0; f < n_faces; ++f) {
     if (reach[f] <= small_reach) {
-      small.points.push_back(centroid[f]);
+      small_centroids.push_back(centroid[f]);
       small_face.push_back(static_cast<uint32_t>(f));
     } else {
       large_face.push_back(static_cast<uint32_t>(f));
     }
   }
-  CentroidTree tree(3, small, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  const PointList small{small_centroids};
+  PointKdTree tree(3, small, nanoflann::KDTreeSingleIndexAdaptorParams(16));
   tree.buildIndex();
 
   std::vector<Rgb> out(points.size());

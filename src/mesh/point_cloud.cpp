@@ -1,15 +1,16 @@
 #include "meshmosaic/mesh/point_cloud.h"
 
-#include <nanoflann.hpp>
-
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <numeric>
+#include <functional>
 #include <queue>
+#include <tuple>
 
 #include "io_common.h"
+#include "meshmosaic/mesh/kd_tree.h"
 
 namespace mm {
 
@@ -166,16 +167,6 @@ Status finish_cloud(const std::string& path, PointCloud& cloud) {
   return {};
 }
 
-struct CloudAdaptor {
-  const std::vector<Vec3>& points;
-  size_t kdtree_get_point_count() const { return points.size(); }
-  double kdtree_get_pt(size_t i, size_t dim) const { return points[i][dim]; }
-  template <class Box>
-  bool kdtree_get_bbox(Box&) const { return false; }
-};
-using CloudTree =
-    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CloudAdaptor>, CloudAdaptor, 3, uint32_t>;
-
 }  // namespace
 
 bool is_point_cloud_format(MeshFormat format) {
@@ -239,8 +230,8 @@ void estimate_normals(PointCloud& cloud, int k) {
   cloud.normals.assign(n, Vec3(0, 0, 1));
   if (n < 3) return;
   const size_t neighbours = std::min<size_t>(static_cast<size_t>(std::max(k, 3)), n);
-  CloudAdaptor adaptor{cloud.points};
-  CloudTree tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  const PointList list{cloud.points};
+  PointKdTree tree(3, list, nanoflann::KDTreeSingleIndexAdaptorParams(16));
   tree.buildIndex();
   std::vector<uint32_t> knn(n * neighbours);  // (n_points, neighbours), nearest first, itself included
 
@@ -328,8 +319,8 @@ Mesh surface_elements(const PointCloud& cloud, int k) {
   const size_t n = cloud.points.size();
   if (n == 0 || cloud.normals.size() != n) return mesh;
   const size_t neighbours = std::min<size_t>(static_cast<size_t>(std::max(k, 1)) + 1, n);
-  CloudAdaptor adaptor{cloud.points};
-  CloudTree tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  const PointList list{cloud.points};
+  PointKdTree tree(3, list, nanoflann::KDTreeSingleIndexAdaptorParams(16));
   tree.buildIndex();
   BoundingBox box;
   box.min = box.max = cloud.points[0];

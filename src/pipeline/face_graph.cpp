@@ -1,24 +1,10 @@
 #include "meshmosaic/pipeline/face_graph.h"
 
-#include <nanoflann.hpp>
-
 #include <algorithm>
 
+#include "meshmosaic/mesh/kd_tree.h"
+
 namespace mm {
-
-namespace {
-
-struct CentroidCloud {
-  const std::vector<Vec3>& points;
-  size_t kdtree_get_point_count() const { return points.size(); }
-  double kdtree_get_pt(size_t i, size_t dim) const { return points[i][dim]; }
-  template <class Box>
-  bool kdtree_get_bbox(Box&) const { return false; }
-};
-using CentroidTree =
-    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CentroidCloud>, CentroidCloud, 3, uint32_t>;
-
-}  // namespace
 
 FaceGraph build_face_graph(const Mesh& mesh) {
   const size_t n = mesh.faces.size();
@@ -100,8 +86,8 @@ FaceGraph build_point_graph(const Mesh& elements, const std::vector<Vec3>& norma
   g.offsets.assign(n + 1, 0);
   if (n < 2) return g;
   const size_t neighbours = std::min<size_t>(static_cast<size_t>(std::max(k, 1)) + 1, n);
-  CentroidCloud cloud{g.centroids};
-  CentroidTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  const PointList list{g.centroids};
+  PointKdTree tree(3, list, nanoflann::KDTreeSingleIndexAdaptorParams(16));
   tree.buildIndex();
   std::vector<std::pair<int32_t, int32_t>> pairs;
   pairs.reserve(2 * n * neighbours);
