@@ -303,6 +303,33 @@ TEST(GltfBadInput, TheTriangleTheCasesBreakIsValid) {
   EXPECT_TRUE(read_mesh(dir.file("t.gltf")).ok());
 }
 
+// Without a default scene every scene is read; without scenes, every root node; without nodes,
+// every mesh once, where it stands.
+TEST(Gltf, WithoutADefaultSceneEverySceneIsRead) {
+  TempDir dir;
+  const std::string bytes = read_bytes(gltf_sample("hierarchy.glb"));
+  uint32_t json_length;
+  std::memcpy(&json_length, bytes.data() + 12, 4);
+  json doc = json::parse(bytes.substr(20, json_length));
+  const std::string bin = bytes.substr(20 + json_length + 8);
+  doc.erase("scene");
+  write_bytes(dir.file("all.glb"), glb(doc, bin));
+  auto all = read_mesh(dir.file("all.glb"));
+  ASSERT_TRUE(all.ok()) << all.status().message();
+  EXPECT_EQ(all->n_faces(), 48u);  // the hidden scene's cube too
+  doc.erase("scenes");
+  write_bytes(dir.file("roots.glb"), glb(doc, bin));
+  auto roots = read_mesh(dir.file("roots.glb"));
+  ASSERT_TRUE(roots.ok()) << roots.status().message();
+  EXPECT_EQ(roots->n_faces(), 48u);  // two root nodes: the tree of three cubes and the hidden one
+  doc.erase("nodes");
+  write_bytes(dir.file("meshes.glb"), glb(doc, bin));
+  auto meshes = read_mesh(dir.file("meshes.glb"));
+  ASSERT_TRUE(meshes.ok()) << meshes.status().message();
+  EXPECT_EQ(meshes->n_faces(), 12u);
+  EXPECT_NEAR(signed_volume(*meshes), 1.0, 1e-12);
+}
+
 // Node instancing cannot build more than the file's size allows: 3000 instances of a mesh of
 // 4000 vertices would be 300 MB from a 60 KB file.
 TEST(GltfBadInput, InstancingIsBoundedByTheFileSize) {
