@@ -179,7 +179,6 @@ class GltfReader {
   Status read(Mesh& mesh) {
     MM_RETURN_IF_ERROR(check_extensions());
     for (size_t i = 0; i < model_.bufferViews.size(); ++i) MM_RETURN_IF_ERROR(check_view(static_cast<int>(i)));
-    std::vector<int> roots;
     if (model_.defaultScene >= 0) {
       if (static_cast<size_t>(model_.defaultScene) >= model_.scenes.size())
         return error("default scene " + std::to_string(model_.defaultScene) + " does not exist");
@@ -583,7 +582,7 @@ Status read_gltf(const std::string& path, std::string_view data, bool binary, Me
     loaded = binary ? loader.LoadBinaryFromMemory(&model, &err, &warn, bytes, static_cast<unsigned>(data.size()), base)
                     : loader.LoadASCIIFromString(&model, &err, &warn, data.data(), static_cast<unsigned>(data.size()), base);
   } catch (const std::bad_alloc&) {
-    throw;
+    throw;  // read_mesh_data's message
   } catch (const std::exception& e) {
     return input_error(path + ": malformed glTF: " + printable(e.what(), 200));
   }
