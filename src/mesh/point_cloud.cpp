@@ -3,9 +3,10 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
-#include <numeric>
 #include <functional>
+#include <numeric>
 #include <queue>
 #include <tuple>
 
@@ -179,8 +180,18 @@ Result<bool> is_point_cloud_file(const std::string& path) {
   MM_ASSIGN_OR_RETURN(const MeshFormat format, mesh_format_from_path(path));
   if (is_point_cloud_format(format)) return true;
   if (format != MeshFormat::ply) return false;
-  MM_ASSIGN_OR_RETURN(const std::string data, mesh_io::read_file(path));
-  // The header alone tells: a face element with a non-zero count makes it a mesh.
+  // The header alone tells: a face element with a non-zero count makes it a mesh. Its first
+  // 64 KiB hold it in practice, so the file (read again by the reader) is not read whole here.
+  std::string data(64 << 10, '\0');
+  if (std::FILE* file = std::fopen(path.c_str(), "rb")) {
+    data.resize(std::fread(data.data(), 1, data.size(), file));
+    std::fclose(file);
+  } else {
+    data.clear();
+  }
+  if (data.find("end_header") == std::string::npos) {
+    MM_ASSIGN_OR_RETURN(data, mesh_io::read_file(path));  // a longer header, or the reader's error
+  }
   const size_t end = data.find("end_header");
   const std::string_view header(data.data(), end == std::string::npos ? data.size() : end);
   size_t at = 0;
