@@ -159,10 +159,13 @@ Status finish_cloud(const std::string& path, PointCloud& cloud) {
     if (!cloud.points[i].allFinite())
       return cloud_error(path, "point " + std::to_string(i) + " has a NaN or infinite coordinate");
   for (size_t i = 0; i < cloud.normals.size(); ++i) {
-    const double length = cloud.normals[i].norm();
-    if (!std::isfinite(length)) return cloud_error(path, "normal " + std::to_string(i) + " has a NaN or infinite value");
-    if (length == 0) return cloud_error(path, "normal " + std::to_string(i) + " has zero length");
-    cloud.normals[i] /= length;
+    Vec3& normal = cloud.normals[i];
+    if (!normal.allFinite()) return cloud_error(path, "normal " + std::to_string(i) + " has a NaN or infinite value");
+    // Scaled by its largest component first: a subnormal or huge normal still comes out of unit length.
+    const double largest = normal.cwiseAbs().maxCoeff();
+    if (largest == 0) return cloud_error(path, "normal " + std::to_string(i) + " has zero length");
+    normal /= largest;
+    normal.normalize();
   }
   if (!cloud.colors.empty() && cloud.colors.size() != cloud.points.size()) cloud.colors.clear();
   return {};

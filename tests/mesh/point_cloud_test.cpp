@@ -85,6 +85,21 @@ TEST(PointCloud, EveryFormatReadsItsPointsAndNormals) {
   EXPECT_FALSE(*mesh_ply);
 }
 
+// Normals given at any finite scale come out of unit length, subnormal and near-overflow ones too
+// (their plain norm loses precision or overflows to infinity).
+TEST(PointCloud, NormalsOfAnyScaleBecomeUnit) {
+  const std::vector<double> rows{0, 0, 0, 3e-310, 4e-310, 0,  //
+                                 1, 0, 0, 1e308, -1e308, 1e308,  //
+                                 0, 1, 0, 0, 0, 5e-324};
+  auto cloud = read_point_cloud_data(npy("<f8", "(3, 6)", bytes_of(rows)), MeshFormat::npy, "n.npy");
+  ASSERT_TRUE(cloud.ok()) << cloud.status().message();
+  ASSERT_EQ(cloud->normals.size(), 3u);
+  for (const Vec3& n : cloud->normals) EXPECT_NEAR(n.norm(), 1.0, 1e-12);
+  EXPECT_NEAR(cloud->normals[0].x(), 0.6, 1e-12);
+  EXPECT_NEAR(cloud->normals[1].y(), -1 / std::sqrt(3.0), 1e-12);
+  EXPECT_EQ(cloud->normals[2], Vec3(0, 0, 1));
+}
+
 TEST(PointCloud, BadFilesFailWithOneLine) {
   TempDir dir;
   const std::string three = bytes_of(std::vector<float>{0, 0, 0, 1, 0, 0, 0, 1, 0});
