@@ -34,7 +34,7 @@ target_compile_definitions(meshmosaic_core PUBLIC
   MESHMOSAIC_VERSION="${PROJECT_VERSION}"
   MESHMOSAIC_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(meshmosaic_core PUBLIC
-  Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX nanoflann::nanoflann mm_openmesh mm_draco)
+  Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX nanoflann::nanoflann mm_openmesh mm_draco PNG::PNG)
 target_include_directories(meshmosaic_core SYSTEM PRIVATE ${TINYGLTF_INCLUDE_DIR})
 mm_target_options(meshmosaic_core)
 

@@ -34,6 +34,9 @@ else()
   target_link_libraries(mm_draco INTERFACE ${DRACO_LIBRARY})
 endif()
 
+# libpng (libpng-dev): the pictures of meshmosaic-render.
+find_package(PNG REQUIRED)
+
 # tinygltf (libtinygltf-dev): its header only; src/mesh/gltf_library.h says why.
 find_path(TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)
 

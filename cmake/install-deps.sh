@@ -11,7 +11,13 @@ packages=(
   clang-14 libclang-rt-14-dev libomp-14-dev
   # Python side: checkpoint converter and the PyTorch reference used by the parity tests.
   python3 python3-numpy python3-torch libopenblas0-openmp
+  # Seeing results: PNG encoding (meshmosaic-render), the browser that tests the dataset report page,
+  # and Blender for the add-on's test (integrations/blender).
+  libpng-dev chromium blender
 )
+# node and npm (the report's viewer, the validator): Debian's unless some other node is installed.
+command -v node > /dev/null || packages+=(nodejs)
+command -v npm > /dev/null || packages+=(npm)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -32,9 +38,14 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
-# Where node is, the Khronos glTF validator the glTF tests run (tests/node, pinned by its lock file).
+# The npm packages of the project, each folder pinned by its lock file: the Khronos glTF validator
+# and the browser driver of the tests (tests/node), three.js for the report page (examples/report).
 root="$(cd "$(dirname "$0")/.." && pwd)"
-if command -v npm > /dev/null && [ ! -d "$root/tests/node/node_modules/gltf-validator" ]; then
-  echo "install-deps: installing the glTF validator from npm into tests/node" >&2
-  npm ci --prefix "$root/tests/node" --no-audit --no-fund --loglevel=error
-fi
+for folder in tests/node examples/report; do
+  [ -f "$root/$folder/package-lock.json" ] || continue
+  stamp="$root/$folder/node_modules/.package-lock.json"
+  if [ ! -f "$stamp" ] || [ "$root/$folder/package-lock.json" -nt "$stamp" ]; then
+    echo "install-deps: installing the npm packages of $folder" >&2
+    npm ci --prefix "$root/$folder" --no-audit --no-fund --loglevel=error
+  fi
+done

@@ -78,6 +78,8 @@ int main(int argc, char** argv) {
   app.add_option("--kv-type", kv_type, "KV cache dtype: f32 | f16 (half the cache bytes read per token)")->capture_default_str();
   app.add_option("--report", o.report_path, "write a JSON report here");
   app.add_option("--dump-patches", o.dump_dir, "write each input and generated patch and the labels here");
+  app.add_option("--preview", o.preview_path,
+                 "after the run, a PNG of the input | the output side by side, each coloured by patch");
   app.add_flag("--color-patches", o.color_patches, "colour faces by patch (PLY, and glTF as COLOR_0)");
   app.add_flag("--keep-colors", o.keep_colors,
                "carry the input's vertex colours to the output's vertices (PLY, OBJ, glTF)");

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/kd_tree.h"
 
 namespace mm {
@@ -125,6 +126,13 @@ std::vector<Rgb> colors_at_nearest_points(const Mesh& surface, const std::vector
     }
   }
   return out;
+}
+
+Rgb patch_color(int32_t patch) {
+  const uint64_t h = mix64(static_cast<uint64_t>(patch) + 17);
+  // Bright, distinct colours: each channel in [64, 255].
+  return {static_cast<uint8_t>(64 + (h & 0xff) % 192), static_cast<uint8_t>(64 + ((h >> 8) & 0xff) % 192),
+          static_cast<uint8_t>(64 + ((h >> 16) & 0xff) % 192)};
 }
 
 }  // namespace mm

@@ -22,6 +22,7 @@
 #include "meshmosaic/pipeline/face_graph.h"
 #include "meshmosaic/pipeline/order.h"
 #include "meshmosaic/pipeline/schedule.h"
+#include "meshmosaic/render/render.h"
 #include "meshmosaic/tokenizer/detokenizer.h"
 #include "meshmosaic/tokenizer/quantize.h"
 #include "meshmosaic/tokenizer/serializer.h"
@@ -80,6 +81,11 @@ Status validate(const RunOptions& o) {
     if (dir.empty()) dir = ".";
     if (!std::filesystem::is_directory(dir, ec)) return input_error(o.report_path + ": report directory does not exist");
   }
+  if (!o.preview_path.empty()) {
+    if (std::filesystem::path(o.preview_path).extension() != ".png")
+      return usage_error("--preview: " + printable(o.preview_path) + ": the picture is a PNG, its name must end in .png");
+    MM_RETURN_IF_ERROR(check_output_file(o.preview_path));
+  }
   if (!o.dump_dir.empty()) {
     std::error_code ec;
     const std::filesystem::path parent = std::filesystem::absolute(o.dump_dir, ec).parent_path();
@@ -87,13 +93,6 @@ Status validate(const RunOptions& o) {
       return input_error(o.dump_dir + ": parent of the dump directory does not exist");
   }
   return {};
-}
-
-Rgb patch_color(int32_t patch) {
-  const uint64_t h = mix64(static_cast<uint64_t>(patch) + 17);
-  // Bright, distinct colours: each channel in [64, 255].
-  return {static_cast<uint8_t>(64 + (h & 0xff) % 192), static_cast<uint8_t>(64 + ((h >> 8) & 0xff) % 192),
-          static_cast<uint8_t>(64 + ((h >> 16) & 0xff) % 192)};
 }
 
 // ---- the stages; each takes what it needs and returns what it makes ----
@@ -455,6 +454,24 @@ Result<Mesh> finish_mesh(Mesh out, const std::vector<int32_t>& face_patch, const
   return out;
 }
 
+// --preview: the input with its patches | the output with its patches, in the input's frame.
+Status write_preview(const std::string& path, const Shape& shape, const Segmentation& segmentation, Mesh out,
+                     const std::vector<int32_t>& face_patch) {
+  Mesh in = shape.mesh;  // a point cloud's surface elements: each point a small disc
+  invert_transform(in, shape.to_shape);
+  in.vertex_colors.clear();
+  in.face_colors.resize(in.n_faces());
+  for (size_t f = 0; f < in.n_faces(); ++f) in.face_colors[f] = patch_color(segmentation.labels[f]);
+  out.vertex_colors.clear();
+  out.face_colors.resize(out.n_faces());
+  for (size_t f = 0; f < out.n_faces(); ++f) out.face_colors[f] = patch_color(face_patch[f]);
+  RenderOptions options;
+  options.cell_size = kPreviewCellSize;
+  options.same_frame = true;
+  MM_ASSIGN_OR_RETURN(const Image image, render_meshes({&in, &out}, options));
+  return write_png(path, image);
+}
+
 nlohmann::json fit_json(const PatchFit& fit) {
   // JSON has no infinity: what cannot be scored (no face) is null.
   const auto number = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
@@ -707,6 +724,7 @@ Result<RunReport> run_meshmosaic(const RunOptions& o, const GeneratorFactory& ma
 
   if (o.write_output) {
     MM_RETURN_IF_ERROR(write_mesh(o.output_path, out));
+    if (!o.preview_path.empty()) MM_RETURN_IF_ERROR(write_preview(o.preview_path, shape, segmentation, out, face_patch));
     timer.end(RunStage::write, report.write_seconds);
   }
   report.total_seconds = timer.elapsed();

@@ -314,11 +314,117 @@ TEST(MeshmosaicCli, OneListOfFormats) {
     EXPECT_NE(formats.out.find(std::string(f.extension) + "  " + std::string(f.name)), std::string::npos);
     EXPECT_NE(readme.find("| `" + std::string(f.extension) + "` |"), std::string::npos) << f.extension;
   }
-  for (const char* app : {"meshmosaic", "meshmosaic-eval", "meshmosaic-tokenize", "meshmosaic-trainset"}) {
+  for (const char* app : {"meshmosaic", "meshmosaic-eval", "meshmosaic-tokenize", "meshmosaic-trainset",
+                          "meshmosaic-render", "meshmosaic-convert"}) {
     const RunResult help = run(std::string(app) + " --help", dir);
     EXPECT_NE(help.out.find(mesh_extensions(true)), std::string::npos) << app;
     EXPECT_EQ(run(std::string(app) + " --formats", dir).out, formats.out) << app;
   }
+}
+
+// Width and height from a PNG's header (its IHDR chunk), 0 x 0 when it is not a PNG.
+std::pair<uint32_t, uint32_t> png_size(const std::string& path) {
+  const std::string bytes = testing_util::read_bytes(path);
+  if (bytes.size() < 24 || bytes.compare(0, 8, "\x89PNG\r\n\x1a\n") != 0 || bytes.compare(12, 4, "IHDR") != 0) return {0, 0};
+  const auto be32 = [&](size_t at) {
+    uint32_t v = 0;
+    for (size_t i = 0; i < 4; ++i) v = (v << 8) | static_cast<uint8_t>(bytes[at + i]);
+    return v;
+  };
+  return {be32(16), be32(20)};
+}
+
+TEST(RenderCli, PicturesAndTheirErrors) {
+  TempDir dir;
+  const std::string spot = testing_util::data_path("spot.obj"), boat = testing_util::data_path("boat.obj");
+  const std::string png = dir.file("pair.png");
+  const RunResult ok = run("meshmosaic-render " + spot + " " + boat + " --out " + png + " --views iso,front,top --size 64", dir);
+  ASSERT_EQ(ok.exit_code, 0) << ok.err;
+  EXPECT_EQ(ok.err, "");
+  EXPECT_EQ(png_size(png), (std::pair<uint32_t, uint32_t>{128, 192}));
+
+  // Labels colour the faces: one label per face, as --segment labels: reads them.
+  auto mesh = read_mesh(boat);
+  ASSERT_TRUE(mesh.ok());
+  std::string labels;
+  for (size_t f = 0; f < mesh->n_faces(); ++f) labels += std::to_string(f % 3) + "\n";
+  testing_util::write_bytes(dir.file("boat.labels"), labels);
+  const RunResult labelled = run("meshmosaic-render " + boat + " --labels " + dir.file("boat.labels") + " --out " +
+                                     dir.file("labelled.png") + " --same-frame --no-edges --up z",
+                                 dir);
+  EXPECT_EQ(labelled.exit_code, 0) << labelled.err;
+  EXPECT_EQ(png_size(dir.file("labelled.png")), (std::pair<uint32_t, uint32_t>{320, 320}));
+
+  testing_util::write_bytes(dir.file("short.labels"), "0\n1\n");
+  struct Case {
+    std::string args;
+    int exit_code;
+    const char* message;
+  };
+  const std::string out = " --out " + dir.file("bad.png");
+  const Case cases[] = {
+      {dir.file("missing.obj") + out, 2, "missing.obj"},
+      {spot + out + " --views iso,back", 1, "back"},
+      {spot + out + " --size 8", 1, "--size"},
+      {spot + out + " --up w", 1, "--up"},
+      {spot + " --out " + dir.file("no/dir/x.png"), 2, "no/dir/x.png"},
+      {spot + out + " --labels " + dir.file("boat.labels") + " --labels " + dir.file("boat.labels"), 1, "more --labels"},
+      {spot + out + " --labels " + dir.file("short.labels"), 2, "short.labels"},
+      {spot + out + " --bogus", 1, "--bogus"},
+  };
+  for (const Case& c : cases) {
+    const RunResult r = run("meshmosaic-render " + c.args, dir);
+    EXPECT_EQ(r.exit_code, c.exit_code) << c.args << ": " << r.err;
+    EXPECT_EQ(count_lines(r.err), 1u) << r.err;
+    EXPECT_NE(r.err.find(c.message), std::string::npos) << r.err;
+    EXPECT_FALSE(std::filesystem::exists(dir.file("bad.png"))) << c.args;
+  }
+}
+
+TEST(ConvertCli, FormatsBothWays) {
+  TempDir dir;
+  const std::string spot = testing_util::data_path("spot.obj");
+  auto original = read_mesh(spot);
+  ASSERT_TRUE(original.ok());
+  for (const char* ext : {"glb", "ply", "drc"}) {
+    const std::string out = dir.file(std::string("spot.") + ext);
+    const RunResult r = run("meshmosaic-convert " + spot + " " + out, dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    auto back = read_mesh(out);
+    ASSERT_TRUE(back.ok()) << back.status().message();
+    EXPECT_EQ(back->n_faces(), original->n_faces()) << ext;
+    EXPECT_EQ(back->n_vertices(), original->n_vertices()) << ext;
+  }
+  const RunResult to_cloud = run("meshmosaic-convert " + spot + " " + dir.file("spot.xyz"), dir);
+  EXPECT_EQ(to_cloud.exit_code, 2);
+  EXPECT_NE(to_cloud.err.find("spot.xyz"), std::string::npos);
+  const RunResult missing = run("meshmosaic-convert " + dir.file("none.obj") + " " + dir.file("x.obj"), dir);
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_EQ(count_lines(missing.err), 1u);
+  EXPECT_FALSE(std::filesystem::exists(dir.file("x.obj")));
+  EXPECT_FALSE(std::filesystem::exists(dir.file("spot.xyz")));
+}
+
+// --preview: input | output side by side, each 480 pixels square, written after the output;
+// checked before the run, absent after a failed one.
+TEST(MeshmosaicCli, PreviewPicture) {
+  TempDir dir;
+  const std::string spot = testing_util::data_path("spot.obj");
+  const RunResult ok = run("meshmosaic --oracle -q " + spot + " " + dir.file("out.obj") + " --preview " + dir.file("p.png"), dir);
+  ASSERT_EQ(ok.exit_code, 0) << ok.err;
+  EXPECT_EQ(png_size(dir.file("p.png")), (std::pair<uint32_t, uint32_t>{960, 480}));
+  const RunResult jpg = run("meshmosaic --oracle " + spot + " " + dir.file("o2.obj") + " --preview " + dir.file("p.jpg"), dir);
+  EXPECT_EQ(jpg.exit_code, 1);
+  EXPECT_NE(jpg.err.find("p.jpg"), std::string::npos);
+  const RunResult no_dir =
+      run("meshmosaic --oracle " + spot + " " + dir.file("o3.obj") + " --preview " + dir.file("no/p.png"), dir);
+  EXPECT_EQ(no_dir.exit_code, 2);
+  const RunResult failed = run("meshmosaic --oracle " + dir.file("none.obj") + " " + dir.file("o4.obj") + " --preview " +
+                                   dir.file("p4.png"),
+                               dir);
+  EXPECT_EQ(failed.exit_code, 2);
+  for (const char* name : {"o2.obj", "p.jpg", "o3.obj", "o4.obj", "p4.png"})
+    EXPECT_FALSE(std::filesystem::exists(dir.file(name))) << name;
 }
 
 size_t count(const std::string& text, const std::string& what) {

@@ -1,6 +1,8 @@
-// Colours of one surface carried to the points of another (`meshmosaic --keep-colors`).
+// Colours of one surface carried to the points of another (`meshmosaic --keep-colors`), and the
+// colours of patches.
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include "meshmosaic/mesh/mesh.h"
@@ -14,5 +16,9 @@ bool has_colors(const Mesh& mesh);
 // every triangle): interpolated between the triangle's vertex colours, or its face colour when
 // the surface has only those. (n_points, 3); empty when the surface has no colours or no faces.
 std::vector<Rgb> colors_at_nearest_points(const Mesh& surface, const std::vector<Vec3>& points);
+
+// The colour of patch (or label) `patch`: bright and distinct from its neighbours' in number,
+// the same in every tool (--color-patches, meshmosaic-render --labels).
+Rgb patch_color(int32_t patch);
 
 }  // namespace mm

@@ -89,6 +89,9 @@ struct RunOptions {
   DType kv_dtype = DType::f32;    // KV caches of the model: f32 | f16
   std::string report_path;        // JSON report, written atomically
   std::string dump_dir;           // per-patch meshes and the label file
+  // A PNG of the input | the output, each coloured by patch (iso view, one frame), written after
+  // the output; with write_output only.
+  std::string preview_path;
   bool color_patches = false;     // face colours per patch (PLY; glTF as COLOR_0)
   // The input's vertex (or face) colours carried to the output's vertices from the nearest input
   // surface point (PLY, OBJ and glTF keep them); not with color_patches.
@@ -96,6 +99,8 @@ struct RunOptions {
   const std::atomic<bool>* interrupt = nullptr;  // set by the app's SIGINT handler
   ProgressCallback progress;      // called after every stage and patch; the library prints nothing
 };
+
+constexpr int kPreviewCellSize = 480;  // pixels of each half of --preview's picture
 
 // One candidate of a patch.
 struct CandidateReport {
