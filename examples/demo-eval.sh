@@ -18,7 +18,7 @@ readonly TEMPERATURE="${DEMO_EVAL_TEMPERATURE:-0}"
 readonly TRAIN="spot spot_quads teapot boat"
 readonly HELDOUT="bunny suzanne"
 
-for tool in meshmosaic meshmosaic-eval; do
+for tool in meshmosaic meshmosaic-eval meshmosaic-render; do
   [[ -x "$BUILD/$tool" ]] || { echo "demo-eval.sh: error: $BUILD/$tool: not built (cmake --build --preset release)" >&2; exit 2; }
 done
 [[ -f "$MODEL" ]] || { echo "demo-eval.sh: error: $MODEL: no such model" >&2; exit 2; }
@@ -63,8 +63,7 @@ print("| %s | %s | %s | %d | %d | %d | %s / %d | %.3f | %.4f | %.3f | %.3f | %.1
 PY
   done
   if [[ ${#outputs[@]} -gt 0 ]]; then
-    /usr/bin/python3 "$ROOT/examples/render_mesh.py" "$input" "${outputs[@]}" --same-frame --size 240 \
-      --out "$OUT/images/$shape.png" || status=1
+    "$BUILD/meshmosaic-render" "$input" "${outputs[@]}" --same-frame --size 240 --out "$OUT/images/$shape.png" || status=1
   fi
 done
 rm -f "$OUT/meshes/.copy.obj" "$OUT/meshes/.copy.json"

@@ -10,6 +10,9 @@ namespace {
 constexpr double kMargin = 0.06;         // of the cell, on each side
 constexpr double kEdgeHalfWidth = 0.55;  // pixels either side of an edge's centre line
 constexpr double kInsideSlack = 1e-9;    // of a barycentric weight
+// Triangles smaller than this on screen (pixels) get no edges: they would be all edge, and a dense
+// mesh in a small picture would come out black.
+constexpr double kMinEdgedArea = 12.0;
 
 // A rotation (never a reflection, so the shape is not mirrored) turning `up_axis` onto +y.
 Vec3 turn_up(const Vec3& p, int up_axis) {
@@ -108,11 +111,13 @@ class Cell {
   }
 
   // Fills the pixels whose centre lies in the triangle (either winding) and is nearer than what
-  // is there; with `edges`, those within kEdgeHalfWidth of a side take the edge colour.
+  // is there; with `edges`, those within kEdgeHalfWidth of a side take the edge colour (when the
+  // triangle is large enough to show them).
   void triangle(const Vec3& a, const Vec3& b, const Vec3& c, const Rgb& fill, bool edges) {
     const double area = (b.x() - a.x()) * (c.y() - a.y()) - (b.y() - a.y()) * (c.x() - a.x());  // twice, signed
     if (!(std::abs(area) > 1e-12)) return;  // edge-on, degenerate or NaN
     const double side[3] = {(c - b).head<2>().norm(), (a - c).head<2>().norm(), (b - a).head<2>().norm()};
+    edges = edges && std::abs(area) >= 2 * kMinEdgedArea;
     const int x_lo = std::max(x0_, static_cast<int>(std::floor(std::min({a.x(), b.x(), c.x()}))));
     const int x_hi = std::min(x0_ + size_ - 1, static_cast<int>(std::ceil(std::max({a.x(), b.x(), c.x()}))));
     const int y_lo = std::max(y0_, static_cast<int>(std::floor(std::min({a.y(), b.y(), c.y()}))));

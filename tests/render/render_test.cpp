@@ -124,6 +124,26 @@ TEST(Render, KnownTriangleFillsItsPixels) {
   EXPECT_EQ(edged->at(80, 20), kBackground);
 }
 
+// Edges are drawn on triangles large enough to show them; a dense mesh in a small cell is shaded.
+TEST(Render, SmallTrianglesGetNoEdges) {
+  Mesh dense;
+  const int n = 40;  // a grid of 2 n^2 triangles, about 3 pixels each in a 64-pixel cell
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) dense.vertices.push_back({double(i) / n, double(j) / n, 0});
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const int32_t v = j * (n + 1) + i;
+      dense.faces.push_back({v, v + 1, v + n + 2});
+      dense.faces.push_back({v, v + n + 2, v + n + 1});
+    }
+  auto small = render_meshes({&dense}, options_of(64, {View::front}, true));
+  ASSERT_TRUE(small.ok());
+  EXPECT_EQ(colors_of(*small), (std::set<Rgb>{kBackground, lit(kSurfaceGrey, 1.0)}));
+  auto large = render_meshes({&dense}, options_of(640, {View::front}, true));
+  ASSERT_TRUE(large.ok());
+  EXPECT_EQ(colors_of(*large), (std::set<Rgb>{kBackground, lit(kSurfaceGrey, 1.0), kEdgeColor}));
+}
+
 // Lambert light from the camera, over an ambient floor: a face turned by 60 degrees gets half.
 TEST(Render, LightFollowsTheAngleToTheCamera) {
   const double c = std::cos(M_PI / 3), s = std::sin(M_PI / 3);

@@ -26,7 +26,7 @@ struct RenderOptions {
   std::vector<View> views{View::iso};
   int up_axis = 1;                  // 0 x, 1 y, 2 z: the axis drawn upwards
   bool same_frame = false;          // one scale and centre for all meshes, so sizes compare
-  bool edges = true;                // triangle edges drawn over the shading
+  bool edges = true;                // triangle edges drawn over the shading (of triangles of 12+ pixels)
 };
 
 constexpr int kMaxCellSize = 4096;
