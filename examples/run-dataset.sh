@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Converts every mesh of a folder with meshmosaic, evaluates each against its input with
 # meshmosaic-eval, and writes one CSV row per mesh plus a summary table of means (the layout of the
-# paper's Table 1). Restartable, parallel, shardable across machines. Manual: docs/dataset-runs.md.
+# paper's Table 1) and report.html, a page with a thumbnail and a 3D view of each mesh.
+# Restartable, parallel, shardable across machines. Manual: docs/dataset-runs.md.
 #
 #   examples/run-dataset.sh [options] IN_DIR OUT_DIR [-- MESHMOSAIC_OPTIONS...]
 set -u -o pipefail
@@ -9,6 +10,7 @@ export LC_ALL=C
 
 readonly SELF="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/$(basename "${BASH_SOURCE[0]}")"
 readonly TOOL="run-dataset.sh"
+readonly REPORT_SRC="$(dirname "$SELF")/report"  # the page's template, scripts and three.js (npm)
 readonly CSV_HEADER="mesh,status,seconds,ref_faces,gen_faces,hd,cd_l1,cd_l2_x1e3,nc,f1,ecd,ef1,watertight,fit,poor_patches,fallback_patches"
 readonly EMPTY_METRICS=",,,,,,,,,"  # the 10 columns after seconds, for failure rows
 
@@ -25,6 +27,11 @@ evaluates each output against its input with meshmosaic-eval, and writes into OU
   meshes/       the generated meshes       rows/  one finished row per mesh
   reports/      meshmosaic's JSON report per mesh
   logs/         stderr of both tools per mesh
+  report.html   a page that works opened from disk (no server, no network): the table, sortable,
+                with failures' error lines, a thumbnail per mesh (meshmosaic-render) and a 3D
+                view of input and output side by side (meshmosaic-convert's GLB, three.js);
+                its files are in report/. Without meshmosaic-render or meshmosaic-convert it
+                has no thumbnails or no 3D views; it is rewritten at the end of every run.
 
 Meshes that already have a row are skipped, so an interrupted run is resumed by running the same
 command again. Failures become rows (status convert_failed, convert_timeout, eval_failed, or
@@ -32,7 +39,8 @@ poor_fit when meshmosaic's --require-fit found the output poor: it is still eval
 not stop the run.
 
 Options:
-  --bin-dir DIR      directory holding meshmosaic and meshmosaic-eval
+  --bin-dir DIR      directory holding meshmosaic and meshmosaic-eval (and, for the report's
+                     pictures, meshmosaic-render and meshmosaic-convert)
                      (default: PATH, then ./build/release, then the checkout's build/release)
   --jobs N           meshes processed in parallel (default: CPUs / threads)
   --threads T        threads per tool invocation (default 1)
@@ -46,7 +54,7 @@ Options:
   --timeout SEC      time limit per conversion (status convert_timeout)
   --retry-failed     run again the meshes whose row is a failure
   --runner R         auto (default: GNU parallel if installed, else xargs -P), parallel or xargs
-  --summary-only     only rebuild results.csv and the summary from the rows present
+  --summary-only     only rebuild results.csv, the summary and report.html from the rows present
   --force            accept an OUT_DIR that was started with other protocol settings
   -h, --help         this text
 Everything after -- is passed to meshmosaic (e.g. -- --model M.mmw --segment auto).
@@ -94,6 +102,75 @@ report_fit() {
     END { printf "%s,%s,%s", fit, poor, fell }' "$1" 2>/dev/null || printf ',,'
 }
 
+# The error line of a failure: the last line of its log that says "error", not counting the
+# script's own "## " lines. summary.md and report.html both show it.
+error_line() {
+  grep -v '^## ' "$1" 2>/dev/null | grep -i 'error' | tail -n 1
+}
+
+# The name of a mesh's files in report/ (thumbs/ID.png, data/ID.js): the first 16 hex digits of the
+# SHA-1 of its name, which is safe in a file name and a URL whatever the mesh is called.
+# examples/report/make_report.py computes the same.
+mesh_id() {
+  printf '%s' "$1" | sha1sum | cut -c1-16
+}
+
+# Runs a tool for the report (meshmosaic-render, meshmosaic-convert) within --timeout. Its stderr
+# goes to the mesh's log as "## " lines, so that error_line still finds meshmosaic's own error.
+report_tool() {  # LOG TOOL ARGS...
+  local log="$1" err rc
+  shift
+  local limit=()
+  [[ -n "$MMDS_TIMEOUT" ]] && limit=(timeout --kill-after=10 "$MMDS_TIMEOUT")
+  echo "## $(basename "$1") ${*:2}" >> "$log"
+  err="$("${limit[@]}" "$@" 2>&1 > /dev/null < /dev/null)"
+  rc=$?
+  [[ -z "$err" ]] || printf '%s\n' "$err" | sed 's/^/## /' >> "$log"
+  [[ $rc -eq 0 ]] || echo "## $(basename "$1") exit $rc" >> "$log"
+  return $rc
+}
+
+# The report's thumbnail (input | output, one PNG) and 3D-view data of one mesh, made once, when its
+# row is. Either is left out when its tool is missing or fails; a failed conversion has an input only.
+report_pictures() {  # ID IN_MESH OUT_MESH LOG
+  local id="$1" in_mesh="$2" out_mesh="$3" log="$4"
+  local thumb="$MMDS_OUT/report/thumbs/$id.png" data="$MMDS_OUT/report/data/$id.js"
+  local have_out=0
+  [[ -f "$out_mesh" ]] && have_out=1
+  if [[ -n "$MMDS_RENDER" ]]; then
+    # Input | output; when one of them cannot be read, the other alone.
+    local render=(--out "$thumb" --size 160 --views iso --same-frame)
+    if [[ $have_out -eq 0 ]] || ! report_tool "$log" "$MMDS_RENDER" "$in_mesh" "$out_mesh" "${render[@]}"; then
+      { [[ $have_out -eq 1 ]] && report_tool "$log" "$MMDS_RENDER" "$out_mesh" "${render[@]}"; } ||
+        report_tool "$log" "$MMDS_RENDER" "$in_mesh" "${render[@]}"
+    fi
+  fi
+  if [[ -n "$MMDS_GLB" ]]; then
+    # window.MM_DATA[ID] = {input: base64 GLB or null, output: ...}: a classic script, which a page
+    # opened from disk may load (it may not fetch() a file). A point cloud input has no GLB.
+    local work
+    work="$(mktemp -d "$MMDS_OUT/report/data/.$id.XXXXXX")" || return 0
+    report_tool "$log" "$MMDS_GLB" "$in_mesh" "$work/input.glb" || rm -f "$work/input.glb"
+    [[ $have_out -eq 1 ]] && { report_tool "$log" "$MMDS_GLB" "$out_mesh" "$work/output.glb" || rm -f "$work/output.glb"; }
+    if [[ -s "$work/input.glb" || -s "$work/output.glb" ]]; then
+      {
+        printf 'window.MM_DATA = window.MM_DATA || {};\nwindow.MM_DATA["%s"] = {\n' "$id"
+        local side
+        for side in input output; do
+          if [[ -s "$work/$side.glb" ]]; then
+            printf '  %s: "' "$side"; base64 -w0 "$work/$side.glb"; printf '",\n'
+          else
+            printf '  %s: null,\n' "$side"
+          fi
+        done
+        printf '};\n'
+      } > "$work/data.js" && mv -f "$work/data.js" "$data"
+    fi
+    rm -rf "$work"
+  fi
+  return 0
+}
+
 # ---- one mesh (run by the parallel runner as `run-dataset.sh __one REL`) ---------------------------
 one_mesh() {
   local rel="$1"
@@ -107,7 +184,9 @@ one_mesh() {
     if [[ "$MMDS_RETRY" != 1 || "$(row_status "$row")" == ok ]]; then return 0; fi
   fi
   mkdir -p "$(dirname "$out_mesh")" "$(dirname "$row")" "$(dirname "$log")" "$(dirname "$report")" || return 1
-  rm -f "$out_mesh" "$report"
+  local id
+  id="$(mesh_id "$rel")"
+  rm -f "$out_mesh" "$report" "$MMDS_OUT/report/thumbs/$id.png" "$MMDS_OUT/report/data/$id.js"
 
   local convert_args=() eval_args=()
   mapfile -d '' convert_args < "$MMDS_CONVERT_ARGS"
@@ -149,6 +228,8 @@ one_mesh() {
       metrics="$values"
     fi
   fi
+  # Before the row: a mesh that has a row has its pictures, a resumed run does not redo them.
+  report_pictures "$id" "$in_mesh" "$out_mesh" "$log"
   local tmp="$row.tmp.$$"
   printf '%s,%s,%s,%s,%s\n' "$(csv_field "$rel")" "$status" "$seconds" "$metrics" "$(report_fit "$report")" > "$tmp" &&
     mv -f "$tmp" "$row"
@@ -209,11 +290,11 @@ out_dir="$(cd "${positional[1]}" && pwd)"
 [[ -w "$out_dir" ]] || die_input "$out_dir: output directory is not writable"
 [[ "$out_dir" != "$in_dir" ]] || die_input "$out_dir: OUT_DIR must differ from IN_DIR"
 
-find_bin() {  # NAME -> path on stdout
+locate_bin() {  # NAME -> path on stdout; status 1 when it is not there
   local name="$1" candidate
   if [[ -n "$bin_dir" ]]; then
     candidate="$bin_dir/$name"
-    [[ -x "$candidate" ]] || die_input "$candidate: not found or not executable"
+    [[ -x "$candidate" ]] || return 1
     (cd "$(dirname "$candidate")" && echo "$(pwd)/$name")
     return
   fi
@@ -221,7 +302,12 @@ find_bin() {  # NAME -> path on stdout
   for candidate in "./build/release/$name" "$(dirname "$SELF")/../build/release/$name"; do
     if [[ -x "$candidate" ]]; then (cd "$(dirname "$candidate")" && echo "$(pwd)/$name"); return; fi
   done
-  die_input "$name: not found (use --bin-dir, PATH or build/release)"
+  return 1
+}
+find_bin() {  # NAME -> path on stdout, or the run stops
+  locate_bin "$1" && return
+  if [[ -n "$bin_dir" ]]; then die_input "$bin_dir/$1: not found or not executable"; fi
+  die_input "$1: not found (use --bin-dir, PATH or build/release)"
 }
 
 convert_bin="$(find_bin meshmosaic)" || exit $?
@@ -304,7 +390,7 @@ write_summary() {
         st="$(row_status "$row")"
         [[ "$st" == ok ]] && continue
         local why
-        why="$(grep -v '^## ' "$out_dir/logs/$rel.log" 2>/dev/null | grep -i 'error' | tail -n 1)"
+        why="$(error_line "$out_dir/logs/$rel.log")"
         echo "- \`$rel\`: $st${why:+: $why}"
       done
     fi
@@ -312,14 +398,53 @@ write_summary() {
   mv -f "$tmp" "$out_dir/summary.md"
 }
 
-mkdir -p "$out_dir/rows" "$out_dir/logs" "$out_dir/meshes" "$out_dir/reports" || die_input "$out_dir: cannot create subfolders"
+# ---- report.html from the same rows: the page's own files, then the page ------------------------------
+copy_file() {  # SRC DEST: through a temporary, so an open page never sees half a file
+  local tmp="$2.tmp.$$"
+  cp -f "$1" "$tmp" && mv -f "$tmp" "$2"
+}
+write_report() {
+  local dest="$out_dir/report" three="$REPORT_SRC/node_modules/three" f
+  if ! command -v python3 > /dev/null; then
+    echo "$TOOL: warning: python3 not found: no report.html" >&2
+    return 0
+  fi
+  mkdir -p "$dest/three" "$dest/thumbs" "$dest/data" || { echo "$TOOL: warning: cannot write $dest" >&2; return 0; }
+  for f in report.js report.css; do copy_file "$REPORT_SRC/$f" "$dest/$f"; done
+  if [[ -f "$three/build/three.min.js" && -f "$three/examples/js/controls/OrbitControls.js" &&
+        -f "$three/examples/js/loaders/GLTFLoader.js" ]]; then
+    copy_file "$three/build/three.min.js" "$dest/three/three.min.js"
+    copy_file "$three/examples/js/controls/OrbitControls.js" "$dest/three/OrbitControls.js"
+    copy_file "$three/examples/js/loaders/GLTFLoader.js" "$dest/three/GLTFLoader.js"
+    copy_file "$three/LICENSE" "$dest/three/LICENSE"
+  elif [[ ! -f "$dest/three/three.min.js" ]]; then
+    echo "$TOOL: warning: three.js is not installed in $REPORT_SRC (npm ci --prefix examples/report): report.html has no 3D views" >&2
+  fi
+  # Per mesh: its name and, for a failure row, its error line.
+  local why
+  for rel in "${meshes[@]}"; do
+    why=""
+    if [[ -f "$out_dir/rows/$rel.csv" && "$(row_status "$out_dir/rows/$rel.csv")" != ok ]]; then
+      why="$(error_line "$out_dir/logs/$rel.log")"
+    fi
+    printf '%s\0%s\0' "$rel" "$why"
+  done | python3 "$REPORT_SRC/make_report.py" "$out_dir" "$in_dir" ||
+    echo "$TOOL: warning: report.html could not be written" >&2
+}
+
+mkdir -p "$out_dir/rows" "$out_dir/logs" "$out_dir/meshes" "$out_dir/reports" "$out_dir/report/thumbs" "$out_dir/report/data" ||
+  die_input "$out_dir: cannot create subfolders"
 if [[ $summary_only -eq 1 ]]; then
   write_summary
+  write_report
   cat "$out_dir/summary.md"
   exit 0
 fi
 
 eval_bin="$(find_bin meshmosaic-eval)" || exit $?
+# The report's pictures: without these tools, report.html has no thumbnails or no 3D views.
+render_bin="$(locate_bin meshmosaic-render)" || render_bin=""
+glb_bin="$(locate_bin meshmosaic-convert)" || glb_bin=""
 
 # The protocol is fixed per OUT_DIR: rows made with other settings must not be averaged together.
 protocol="meshmosaic-eval --samples $samples --seed $seed --normalize $normalize --frame $frame; meshmosaic output .$ext"
@@ -356,6 +481,12 @@ if [[ "$runner" == auto ]]; then
   if command -v parallel > /dev/null 2>&1; then runner=parallel; else runner=xargs; fi
 fi
 echo "$TOOL: shard $shard_i/$shard_n: ${#todo[@]} to run, $done_count already done; $jobs jobs x $threads threads ($runner)" >&2
+if [[ ${#todo[@]} -gt 0 && ( -z "$render_bin" || -z "$glb_bin" ) ]]; then
+  lacking=""
+  [[ -n "$render_bin" ]] || lacking="meshmosaic-render (thumbnails)"
+  [[ -n "$glb_bin" ]] || lacking+="${lacking:+ and }meshmosaic-convert (3D views)"
+  echo "$TOOL: warning: $lacking not found: report.html lacks them for the meshes of this run" >&2
+fi
 
 args_dir="$(mktemp -d "$out_dir/.args.XXXXXX")" || die_input "$out_dir: cannot write"
 trap 'rm -rf "$args_dir"' EXIT
@@ -366,7 +497,7 @@ printf '%s\0' "${eval_args[@]}" > "$args_dir/eval"
 
 export MMDS_IN="$in_dir" MMDS_OUT="$out_dir" MMDS_CONVERT="$convert_bin" MMDS_EVAL="$eval_bin"
 export MMDS_THREADS="$threads" MMDS_SAMPLES="$samples" MMDS_SEED="$seed" MMDS_EXT="$ext"
-export MMDS_TIMEOUT="$timeout_s" MMDS_RETRY="$retry"
+export MMDS_TIMEOUT="$timeout_s" MMDS_RETRY="$retry" MMDS_RENDER="$render_bin" MMDS_GLB="$glb_bin"
 export MMDS_CONVERT_ARGS="$args_dir/convert" MMDS_EVAL_ARGS="$args_dir/eval"
 
 if [[ ${#todo[@]} -gt 0 ]]; then
@@ -381,4 +512,5 @@ if [[ ${#todo[@]} -gt 0 ]]; then
 fi
 
 write_summary
+write_report
 cat "$out_dir/summary.md"

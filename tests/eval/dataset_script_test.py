@@ -1,5 +1,6 @@
 """examples/run-dataset.sh on a temporary folder: rows and summary, failure rows, sharding,
-restartability, --retry-failed, argument pass-through, both runners and usage errors.
+restartability, --retry-failed, argument pass-through, both runners and usage errors, and that
+report.html is written without the report's tools.
 
 The converter is a wrapper around the real `meshmosaic` (run with --oracle, the self-test mode that
 needs no model) that logs each call (so the test can count
@@ -95,8 +96,17 @@ def main():
         common = ["--bin-dir", bin_dir, "--samples", "4000", "--jobs", "2"]
 
         # Shard 0/2 takes list positions 0, 2, 4.
-        run(common + ["--shard", "0/2", "--runner", "xargs", in_dir, out, "--", "--oracle", "--quiet"])
+        proc = run(common + ["--shard", "0/2", "--runner", "xargs", in_dir, out, "--", "--oracle", "--quiet"])
         rows = read_results(out)
+        # The bin dir has no meshmosaic-render or meshmosaic-convert: report.html is still written,
+        # without pictures, after one warning line (tests/eval/report_page_test.py tests the page).
+        warnings = [l for l in proc.stderr.splitlines() if "warning" in l]
+        check(len(warnings) == 1 and "meshmosaic-render" in warnings[0] and "meshmosaic-convert" in warnings[0],
+              "one warning for the missing report tools: %s" % warnings)
+        with open(os.path.join(out, "report.html"), encoding="utf-8") as f:
+            page = f.read()
+        check(page.count("<tr class=") == 5 and page.count('class="row-pending"') == 2 and "<img" not in page,
+              "report.html: 5 rows, 2 pending, no thumbnails")
         check(sorted(rows) == [names[0], names[2], names[4]], "shard 0/2 rows: %s" % sorted(rows))
         with open(os.path.join(out, "summary.csv")) as f:
             summary = dict(zip(*[line.rstrip("\n").split(",") for line in f]))
