@@ -12,8 +12,9 @@ packages=(
   # Python side: checkpoint converter and the PyTorch reference used by the parity tests.
   python3 python3-numpy python3-torch libopenblas0-openmp
   # Seeing results: PNG encoding (meshmosaic-render), the browser that tests the dataset report page,
-  # and Blender for the add-on's test (integrations/blender).
-  libpng-dev chromium blender
+  # and Blender for the add-on's test (integrations/blender), with a virtual display for the
+  # add-on's interactive part (progress, cancel).
+  libpng-dev chromium blender xvfb
 )
 # node and npm (the report's viewer, the validator): Debian's unless some other node is installed.
 command -v node > /dev/null || packages+=(nodejs)
