@@ -26,10 +26,12 @@ struct RunResult {
   std::string out, err;
 };
 
-// `env` ("NAME=value ...") is set for the command only.
+// `env` ("NAME=value ...") is set for the command only. The tools run on one thread unless the
+// command says --threads: ctest runs tests side by side, and an OpenMP team larger than the cores
+// left to it waits at every barrier for a descheduled thread (3x slower on 2 busy cores).
 RunResult run(const std::string& args, const TempDir& dir, const std::string& env = "") {
   const std::string out = dir.file("stdout.txt"), err = dir.file("stderr.txt");
-  const std::string cmd = (env.empty() ? "" : "env " + env + " ") + std::string(MM_BINARY_DIR) + "/" + args + " > " +
+  const std::string cmd = "env OMP_NUM_THREADS=1 " + env + " " + std::string(MM_BINARY_DIR) + "/" + args + " > " +
                           out + " 2> " + err + " < /dev/null";
   const int status = std::system(cmd.c_str());
   RunResult r;
