@@ -59,8 +59,7 @@ int main(int argc, char** argv) {
       by_labels.labels_path = labels[i];
       const auto segmentation = mm::segment_mesh(*mesh, by_labels);
       if (!segmentation.ok()) return mm::report_error(tool, segmentation.status());
-      mesh->face_colors.resize(mesh->n_faces());
-      for (size_t f = 0; f < mesh->n_faces(); ++f) mesh->face_colors[f] = mm::patch_color(segmentation->labels[f]);
+      mesh->face_colors = mm::patch_colors(segmentation->labels);
     }
     meshes.push_back(std::move(*mesh));
   }

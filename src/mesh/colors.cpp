@@ -135,4 +135,10 @@ Rgb patch_color(int32_t patch) {
           static_cast<uint8_t>(64 + ((h >> 16) & 0xff) % 192)};
 }
 
+std::vector<Rgb> patch_colors(const std::vector<int32_t>& labels) {
+  std::vector<Rgb> colors(labels.size());
+  for (size_t i = 0; i < labels.size(); ++i) colors[i] = patch_color(labels[i]);
+  return colors;
+}
+
 }  // namespace mm

@@ -442,10 +442,7 @@ Result<Mesh> finish_mesh(Mesh out, const std::vector<int32_t>& face_patch, const
   report.fit = score_patch_fit(out, shape.mesh, mesh_fit_options(o.seed));
   if (o.keep_colors) out.vertex_colors = colors_at_nearest_points(shape.mesh, out.vertices);
   invert_transform(out, shape.to_shape);
-  if (o.color_patches) {
-    out.face_colors.resize(out.faces.size());
-    for (size_t f = 0; f < out.faces.size(); ++f) out.face_colors[f] = patch_color(face_patch[f]);
-  }
+  if (o.color_patches) out.face_colors = patch_colors(face_patch);
   const EdgeStats edges = edge_stats(out);
   report.boundary_edges = edges.boundary_edges;
   report.non_manifold_edges = edges.non_manifold_edges;
@@ -460,11 +457,9 @@ Status write_preview(const std::string& path, const Shape& shape, const Segmenta
   Mesh in = shape.mesh;  // a point cloud's surface elements: each point a small disc
   invert_transform(in, shape.to_shape);
   in.vertex_colors.clear();
-  in.face_colors.resize(in.n_faces());
-  for (size_t f = 0; f < in.n_faces(); ++f) in.face_colors[f] = patch_color(segmentation.labels[f]);
+  in.face_colors = patch_colors(segmentation.labels);
   out.vertex_colors.clear();
-  out.face_colors.resize(out.n_faces());
-  for (size_t f = 0; f < out.n_faces(); ++f) out.face_colors[f] = patch_color(face_patch[f]);
+  out.face_colors = patch_colors(face_patch);
   RenderOptions options;
   options.cell_size = kPreviewCellSize;
   options.same_frame = true;

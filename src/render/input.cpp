@@ -1,4 +1,4 @@
-// What meshmosaic-render and --preview draw: a mesh, or a point cloud as its points.
+// What meshmosaic-render draws: a mesh, or a point cloud as its points.
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/mesh/point_cloud.h"
 #include "meshmosaic/render/render.h"

@@ -20,5 +20,7 @@ std::vector<Rgb> colors_at_nearest_points(const Mesh& surface, const std::vector
 // The colour of patch (or label) `patch`: bright and distinct from its neighbours' in number,
 // the same in every tool (--color-patches, meshmosaic-render --labels).
 Rgb patch_color(int32_t patch);
+// patch_color of each label: (n_labels, 3), e.g. face colours from a face's patch.
+std::vector<Rgb> patch_colors(const std::vector<int32_t>& labels);
 
 }  // namespace mm
