@@ -238,6 +238,9 @@ void dot_rows_vectors_typed(const typename E::T* w, int64_t ldw, int k, int64_t 
 
 void dot_rows_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const float* const* x,
                       const detail::Q8Activation* xq, float* out, int64_t out_stride) {
+  // One vector: the single product's kernels, which read rows ahead (prefetch, four f32 rows at a
+  // time) where the tiles read one row after another; the bits are the same either way.
+  if (n_vectors == 1) return detail::dot_rows(w, r0, n_rows, x[0], xq[0], out);
   const int k = int(w.cols);
   switch (w.dtype) {
     case DType::f32:
