@@ -61,7 +61,7 @@ int main(int argc, char** argv) {
                                       "(1 to 64; aggregate and per-sequence tokens/s, bytes read per token, "
                                       "fraction of the measured FMA peak)")
                            ->delimiter(',');
-  app.add_option("--isa", isa, "force the kernels' instruction set: avx512 | avx2 | portable");
+  app.add_option("--isa", isa, "force a lower instruction set for the kernels: avx512_vnni_bf16 | avx512 | avx2 | portable");
   app.add_flag("--json", json, "print one JSON object instead of the table");
   app.add_option("--json-out", replay.json_path, "with --replay: also write the JSON object to this file")
       ->needs(replay_option);
@@ -80,15 +80,11 @@ int main(int argc, char** argv) {
   (void)mesh;
   if (const auto exit_code = mm::parse_command_line(app, argc, argv, kTool)) return *exit_code;
   if (!isa.empty()) {
-    if (isa == "avx512") {
-      mm::kernels::set_isa(mm::kernels::Isa::avx512);
-    } else if (isa == "avx2") {
-      mm::kernels::set_isa(mm::kernels::Isa::avx2);
-    } else if (isa == "portable") {
-      mm::kernels::set_isa(mm::kernels::Isa::portable);
-    } else {
+    mm::kernels::Isa forced{};
+    if (!mm::kernels::isa_from_name(isa.c_str(), &forced)) {
       return mm::report_error(kTool, mm::usage_error("--isa: unknown instruction set '" + isa + "'"));
     }
+    mm::kernels::set_isa(forced);
   }
   const mm::Result<mm::DType> kv = mm::parse_kv_dtype(kv_type, "--kv-type");
   if (!kv.ok()) return mm::report_error(kTool, kv.status());

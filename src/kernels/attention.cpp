@@ -99,6 +99,7 @@ void weighted_sum_portable(const float* p, const typename E::T* v, int64_t v_row
 template <class E>
 void weighted_sum(const float* p, const typename E::T* v, int64_t v_row, int n, int dim, float* out) {
   switch (active_isa()) {
+    case Isa::avx512_bf16:
     case Isa::avx512: weighted_sum_avx512<E>(p, v, v_row, n, dim, out); return;
     case Isa::avx2: weighted_sum_avx2<E>(p, v, v_row, n, dim, out); return;
     case Isa::portable: break;

@@ -106,7 +106,7 @@ double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, 
       detail::split_range(int64_t(n), omp_get_num_threads(), omp_get_thread_num(), 1024, &b, &e);
       const int32_t* p = base + b;
       const size_t len = size_t(e - b);
-      total += isa == Isa::avx512 ? sum_avx512(p, len) : isa == Isa::avx2 ? sum_avx2(p, len) : sum_portable(p, len);
+      total += has_avx512(isa) ? sum_avx512(p, len) : isa == Isa::avx2 ? sum_avx2(p, len) : sum_portable(p, len);
     }
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     sink = sink + int32_t(total);
@@ -145,7 +145,7 @@ MM_TARGET_AVX2 float fma_chains_avx2(int64_t iterations) {
 
 double measure_fma_rate(int n_threads, int reps) {
   const Isa isa = active_isa();
-  const int lanes = isa == Isa::avx512 ? 16 : isa == Isa::avx2 ? 8 : 1;
+  const int lanes = has_avx512(isa) ? 16 : isa == Isa::avx2 ? 8 : 1;
   constexpr int64_t kIterations = int64_t(1) << 23;
   const int nt = std::max(1, n_threads);
   double best = 0.0;
@@ -155,7 +155,7 @@ double measure_fma_rate(int n_threads, int reps) {
 #pragma omp parallel num_threads(nt)
     {
       float v = 0.0f;
-      if (isa == Isa::avx512) {
+      if (has_avx512(isa)) {
         v = fma_chains_avx512(kIterations);
       } else if (isa == Isa::avx2) {
         v = fma_chains_avx2(kIterations);

@@ -203,6 +203,7 @@ struct Geometry {
 
 Geometry geometry() {
   switch (active_isa()) {
+    case Isa::avx512_bf16:
     case Isa::avx512: return {12, 32, kernel_avx512};
     case Isa::avx2: return {6, 16, kernel_avx2};
     case Isa::portable: break;

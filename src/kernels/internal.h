@@ -23,6 +23,8 @@
 
 #define MM_TARGET_AVX512 __attribute__((target("avx512f,avx512vl,avx512dq,fma")))
 #define MM_TARGET_AVX2 __attribute__((target("avx2,fma,f16c")))
+#define MM_TARGET_AVX512_BF16 \
+  __attribute__((target("avx512f,avx512vl,avx512dq,avx512bw,avx512vnni,avx512bf16,fma,f16c")))
 
 namespace mm::kernels::detail {
 
@@ -93,6 +95,7 @@ void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows
 struct Q8Activation {
   const float* d = nullptr;   // (n_blocks)
   const int8_t* qs = nullptr; // (n_blocks · 32), 32-byte aligned
+  const float* d8 = nullptr;  // (n_blocks, 8): each d[b] eight times, for two blocks per 512-bit step
   int n_blocks = 0;
 };
 // Quantizes x (k values, k a multiple of 32) into the calling thread's scratch slot `slot`:
@@ -113,9 +116,30 @@ constexpr int kVectorTile = 4;
 void dot_rows_q8_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const Q8Activation* x,
                          float* out, int64_t out_stride);
 
+// x rounded to bf16 for vdpbf16ps: round to nearest even, subnormals to zero (the instruction
+// reads them as zero), zeros past k up to a multiple of 32; bf16_activation_floats(k) floats of
+// buf, 64-byte aligned. Only on Isa::avx512_bf16.
+size_t bf16_activation_floats(int k);
+const uint16_t* round_bf16_activation_into(const float* x, int k, float* buf);
+
+// bf16 rows [r0, r0 + n_rows) of w times xb (x rounded as above) with vdpbf16ps: per row two
+// accumulators over alternate 32-value steps, the last step masked. One vector, or n_vectors
+// into out[s · out_stride + r], each value what the one-vector form gives.
+void dot_rows_bf16_dp(const Matrix& w, int64_t r0, int64_t n_rows, const uint16_t* xb, float* out);
+void dot_rows_bf16_dp_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const uint16_t* const* xb,
+                              float* out, int64_t out_stride);
+
+// x as the products of one weight read it, prepared once per product (on the calling thread):
+// quantized for q8_0 weights, rounded to bf16 for bf16 weights on avx512_bf16, else nothing.
+struct PreparedActivation {
+  Q8Activation q8;
+  const uint16_t* bf16 = nullptr;
+};
+
 // Rows [r0, r0 + n_rows) of w times x into out, in w's dtype (f32, f16, bf16: the f32 order of
-// dot_rows; q8_0: against xq, which must be x quantized, else unused).
-void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const Q8Activation& xq, float* out);
+// dot_rows, or vdpbf16ps on xp.bf16 when it is set; q8_0: against xp.q8, which must be x
+// quantized).
+void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const PreparedActivation& xp, float* out);
 
 // n values of a row of `dtype` starting at element `first` (for q8_0, first and n multiples of
 // 32) converted to f32: exact, as dtype_to_f32.

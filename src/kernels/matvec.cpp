@@ -160,7 +160,7 @@ MM_TARGET_AVX2 inline void dot_row_vectors_avx2(const typename E::T* w, const fl
 
 template <class E, int S>
 void dot_row_vectors(Isa isa, const typename E::T* w, const float* const* x, int k, float* out, int64_t out_stride) {
-  if (isa == Isa::avx512) {
+  if (has_avx512(isa)) {
     dot_row_vectors_avx512<E, S>(w, x, k, out, out_stride);
   } else if (isa == Isa::avx2) {
     dot_row_vectors_avx2<E, S>(w, x, k, out, out_stride);
@@ -195,13 +195,19 @@ void dot_rows_typed(const typename E::T* w, int64_t ldw, const float* x, int k, 
   // Short rows: prefetch the rows some way down. Long f16 / bf16 rows: one at a time with a
   // prefetch kHalfRowPrefetchBytes ahead in the row (measured on one Zen 2 core, (5120, 1280) f16:
   // 13.5-14 GB/s this way, 11 GB/s four rows at a time without). Long f32 rows: four at a time.
+  // With AVX-512 (measured on a Zen 5 VM, 2 threads), one row's two FMA chains are latency-bound:
+  // long half rows go four at a time, each with that prefetch (0.68 of the read bandwidth against
+  // 0.63 one at a time and 0.56 four at a time without).
   const bool one_row = k < kShortRow || !std::is_same_v<E, F32>;
   const int64_t ahead = k < kShortRow ? std::max<int64_t>(1, kPrefetchBytes / row_bytes) * ldw
                                       : kHalfRowPrefetchBytes / int64_t(sizeof(typename E::T));
   int64_t r = 0;
-  if (isa == Isa::avx512) {
-    if (one_row) {
+  if (has_avx512(isa)) {
+    if (k < kShortRow) {
       for (; r < n_rows; ++r) dot_rows_avx512<E, 1, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
+    }
+    if (!std::is_same_v<E, F32>) {
+      for (; r + 4 <= n_rows; r += 4) dot_rows_avx512<E, 4, true>(w + r * ldw, ldw, w + r * ldw + ahead, x, k, out + r);
     }
     for (; r + 4 <= n_rows; r += 4) dot_rows_avx512<E, 4, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
     for (; r < n_rows; ++r) dot_rows_avx512<E, 1, false>(w + r * ldw, ldw, nullptr, x, k, out + r);
@@ -236,11 +242,20 @@ void dot_rows_vectors_typed(const typename E::T* w, int64_t ldw, int k, int64_t 
   }
 }
 
+// Vectors one pass over the weight serves; a larger batch takes several passes.
+constexpr int kMaxPassVectors = 16;
+
+// The vectors of a pass as the weight's products read them (detail::PreparedActivation).
+struct PassActivations {
+  std::array<detail::Q8Activation, kMaxPassVectors> q8{};
+  std::array<const uint16_t*, kMaxPassVectors> bf16{};
+};
+
 void dot_rows_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const float* const* x,
-                      const detail::Q8Activation* xq, float* out, int64_t out_stride) {
+                      const PassActivations& xp, float* out, int64_t out_stride) {
   // One vector: the single product's kernels, which read rows ahead (prefetch, four f32 rows at a
   // time) where the tiles read one row after another; the bits are the same either way.
-  if (n_vectors == 1) return detail::dot_rows(w, r0, n_rows, x[0], xq[0], out);
+  if (n_vectors == 1) return detail::dot_rows(w, r0, n_rows, x[0], {xp.q8[0], xp.bf16[0]}, out);
   const int k = int(w.cols);
   switch (w.dtype) {
     case DType::f32:
@@ -251,11 +266,12 @@ void dot_rows_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors
                                   out_stride);
       return;
     case DType::bf16:
+      if (xp.bf16[0]) return detail::dot_rows_bf16_dp_vectors(w, r0, n_rows, n_vectors, xp.bf16.data(), out, out_stride);
       dot_rows_vectors_typed<BF16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, k, n_rows, n_vectors, x, out,
                                    out_stride);
       return;
     case DType::q8_0:
-      detail::dot_rows_q8_vectors(w, r0, n_rows, n_vectors, xq, out, out_stride);
+      detail::dot_rows_q8_vectors(w, r0, n_rows, n_vectors, xp.q8.data(), out, out_stride);
       return;
   }
 }
@@ -268,7 +284,7 @@ void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows
   dot_rows_typed<F32>(w, ldw, x, k, n_rows, out);
 }
 
-void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const Q8Activation& xq, float* out) {
+void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const PreparedActivation& xp, float* out) {
   const int k = int(w.cols);
   switch (w.dtype) {
     case DType::f32:
@@ -278,10 +294,11 @@ void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const
       dot_rows_typed<F16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, x, k, n_rows, out);
       return;
     case DType::bf16:
+      if (xp.bf16) return dot_rows_bf16_dp(w, r0, n_rows, xp.bf16, out);
       dot_rows_typed<BF16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, x, k, n_rows, out);
       return;
     case DType::q8_0:
-      dot_rows_q8(w, r0, n_rows, xq, out);
+      dot_rows_q8(w, r0, n_rows, xp.q8, out);
       return;
   }
 }
@@ -290,10 +307,25 @@ void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const
 
 namespace {
 
-// x quantized for q8_0 products (on the calling thread, before the parallel region), else empty.
-detail::Q8Activation activation_for(const Matrix& w, const float* x) {
-  if (w.dtype != DType::q8_0) return {};
-  return detail::quantize_q8_activation(x, int(w.cols), kSlotActivation);
+// Whether bf16 products of this ISA read x rounded to bf16 (vdpbf16ps).
+bool bf16_dot_product() { return active_isa() == Isa::avx512_bf16; }
+
+// x prepared for w's products into `buf` (on the calling thread, before the parallel region).
+size_t prepared_floats(const Matrix& w) {
+  if (w.dtype == DType::q8_0) return detail::q8_activation_floats(int(w.cols));
+  if (w.dtype == DType::bf16 && bf16_dot_product()) return detail::bf16_activation_floats(int(w.cols));
+  return 0;
+}
+
+detail::PreparedActivation prepare_into(const Matrix& w, const float* x, float* buf) {
+  if (w.dtype == DType::q8_0) return {detail::quantize_q8_activation_into(x, int(w.cols), buf), nullptr};
+  if (w.dtype == DType::bf16 && bf16_dot_product()) return {{}, detail::round_bf16_activation_into(x, int(w.cols), buf)};
+  return {};
+}
+
+detail::PreparedActivation activation_for(const Matrix& w, const float* x) {
+  const size_t floats = prepared_floats(w);
+  return floats ? prepare_into(w, x, thread_scratch(kSlotActivation, floats)) : detail::PreparedActivation{};
 }
 
 }  // namespace
@@ -306,14 +338,14 @@ void matvec(const Matrix& w, const float* x, const float* bias, float* y, int n_
   const int64_t n = w.rows;
   if (n <= 0) return;
   if (n * w.cols < kMinParallelMatvec) n_threads = 1;
-  const detail::Q8Activation xq = activation_for(w, x);
+  const detail::PreparedActivation xp = activation_for(w, x);
   const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
   const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
 #pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
   for (int64_t c = 0; c < n_chunks; ++c) {
     const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
     float buf[kMatvecChunk];  // (r1 − r0) dot products
-    detail::dot_rows(w, r0, r1 - r0, x, xq, buf);
+    detail::dot_rows(w, r0, r1 - r0, x, xp, buf);
     for (int64_t r = r0; r < r1; ++r) {
       const float v = bias ? buf[r - r0] + bias[r] : buf[r - r0];
       y[r] = accumulate ? y[r] + v : v;
@@ -325,35 +357,33 @@ void matvec_swiglu(const Matrix& w1, const Matrix& w2, const float* x, float* h,
   const int64_t n = w1.rows;
   if (n <= 0) return;
   if (2 * n * w1.cols < kMinParallelMatvec) n_threads = 1;
-  const detail::Q8Activation xq = activation_for(w1, x);  // w1 and w2 share the dtype
+  const detail::PreparedActivation xp = activation_for(w1, x);  // w1 and w2 share the dtype
   const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
   const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
 #pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
   for (int64_t c = 0; c < n_chunks; ++c) {
     const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
     float g[kMatvecChunk], u[kMatvecChunk];  // (r1 − r0) gate and up values
-    detail::dot_rows(w1, r0, r1 - r0, x, xq, g);
-    detail::dot_rows(w2, r0, r1 - r0, x, xq, u);
+    detail::dot_rows(w1, r0, r1 - r0, x, xp, g);
+    detail::dot_rows(w2, r0, r1 - r0, x, xp, u);
     silu_mul(g, u, h + r0, r1 - r0);
   }
 }
 
 namespace {
 
-// Vectors one pass over the weight serves; a larger batch takes several passes.
-constexpr int kMaxPassVectors = 16;
-
-using PassActivations = std::array<detail::Q8Activation, kMaxPassVectors>;
-
-// x[0 … n ≤ kMaxPassVectors) quantized for q8_0 products into the calling thread's scratch, else
-// left empty.
+// x[0 … n ≤ kMaxPassVectors) prepared for w's products into the calling thread's scratch.
 PassActivations activations_for(const Matrix& w, int n, const float* const* x) {
-  PassActivations xq{};
-  if (w.dtype != DType::q8_0) return xq;
-  const size_t floats = detail::q8_activation_floats(int(w.cols));
+  PassActivations xp;
+  const size_t floats = prepared_floats(w);
+  if (floats == 0) return xp;
   float* buf = thread_scratch(kSlotActivation, floats * size_t(n));
-  for (int s = 0; s < n; ++s) xq[s] = detail::quantize_q8_activation_into(x[s], int(w.cols), buf + floats * s);
-  return xq;
+  for (int s = 0; s < n; ++s) {
+    const detail::PreparedActivation a = prepare_into(w, x[s], buf + floats * s);
+    xp.q8[s] = a.q8;
+    xp.bf16[s] = a.bf16;
+  }
+  return xp;
 }
 
 }  // namespace
@@ -366,14 +396,14 @@ void matvec_batch(const Matrix& w, int n_vectors, const float* const* x, const f
   if (n * w.cols < kMinParallelMatvec) n_threads = 1;
   for (int v0 = 0; v0 < n_vectors; v0 += kMaxPassVectors) {
     const int nv = std::min(kMaxPassVectors, n_vectors - v0);
-    const PassActivations xq = activations_for(w, nv, x + v0);
+    const PassActivations xp = activations_for(w, nv, x + v0);
     const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
     const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
 #pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
     for (int64_t c = 0; c < n_chunks; ++c) {
       const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
       float buf[kMaxPassVectors * kMatvecChunk];  // (nv, r1 − r0) dot products
-      dot_rows_vectors(w, r0, r1 - r0, nv, x + v0, xq.data(), buf, kMatvecChunk);
+      dot_rows_vectors(w, r0, r1 - r0, nv, x + v0, xp, buf, kMatvecChunk);
       for (int s = 0; s < nv; ++s) {
         float* ys = y[v0 + s];
         for (int64_t r = r0; r < r1; ++r) {
@@ -392,15 +422,15 @@ void matvec_swiglu_batch(const Matrix& w1, const Matrix& w2, int n_vectors, cons
   if (2 * n * w1.cols < kMinParallelMatvec) n_threads = 1;
   for (int v0 = 0; v0 < n_vectors; v0 += kMaxPassVectors) {
     const int nv = std::min(kMaxPassVectors, n_vectors - v0);
-    const PassActivations xq = activations_for(w1, nv, x + v0);  // w1 and w2 share the dtype
+    const PassActivations xp = activations_for(w1, nv, x + v0);  // w1 and w2 share the dtype
     const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
     const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
 #pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
     for (int64_t c = 0; c < n_chunks; ++c) {
       const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
       float g[kMaxPassVectors * kMatvecChunk], u[kMaxPassVectors * kMatvecChunk];  // (nv, r1 − r0)
-      dot_rows_vectors(w1, r0, r1 - r0, nv, x + v0, xq.data(), g, kMatvecChunk);
-      dot_rows_vectors(w2, r0, r1 - r0, nv, x + v0, xq.data(), u, kMatvecChunk);
+      dot_rows_vectors(w1, r0, r1 - r0, nv, x + v0, xp, g, kMatvecChunk);
+      dot_rows_vectors(w2, r0, r1 - r0, nv, x + v0, xp, u, kMatvecChunk);
       for (int s = 0; s < nv; ++s) silu_mul(g + s * kMatvecChunk, u + s * kMatvecChunk, h[v0 + s] + r0, r1 - r0);
     }
   }

@@ -176,6 +176,7 @@ void layernorm(const float* x, const float* weight, const float* bias, float* y,
 void softmax(float* x, int n) {
   if (n <= 0) return;
   switch (active_isa()) {
+    case Isa::avx512_bf16:
     case Isa::avx512: softmax_avx512(x, n); return;
     case Isa::avx2: softmax_avx2(x, n); return;
     case Isa::portable: break;
@@ -185,6 +186,7 @@ void softmax(float* x, int n) {
 
 void exp_inplace(float* x, int64_t n) {
   switch (active_isa()) {
+    case Isa::avx512_bf16:
     case Isa::avx512: exp_avx512(x, n); return;
     case Isa::avx2: exp_avx2(x, n); return;
     case Isa::portable: break;
@@ -194,6 +196,7 @@ void exp_inplace(float* x, int64_t n) {
 
 void silu_mul(const float* a, const float* b, float* h, int64_t n) {
   switch (active_isa()) {
+    case Isa::avx512_bf16:
     case Isa::avx512: silu_mul_avx512(a, b, h, n); return;
     case Isa::avx2: silu_mul_avx2(a, b, h, n); return;
     case Isa::portable: break;

@@ -147,4 +147,16 @@ void matvec_q8_0(const BlockQ8_0* w, int n, int k, const float* x, float* y) {
   }
 }
 
+void matvec_bf16_dot(const uint16_t* w, int n, int k, const float* x, float* y) {
+  auto value = [](uint16_t h) {
+    const float v = bf16_to_f32(h);
+    return std::fabs(v) < 1.17549435e-38f ? 0.0 : double(v);
+  };
+  for (int r = 0; r < n; ++r) {
+    double s = 0.0;
+    for (int p = 0; p < k; ++p) s += value(w[int64_t(r) * k + p]) * value(f32_to_bf16(x[p]));
+    y[r] = static_cast<float>(s);
+  }
+}
+
 }  // namespace mm::kernels::ref

@@ -13,6 +13,9 @@ namespace detail {
 namespace {
 
 constexpr int kQ8PrefetchBlocks = 30;  // ~1 KB ahead in the row
+// The VNNI kernel reads about twice as fast and needs more in flight: on one Zen 5 VM, 2 threads,
+// (5120, 1280) products, 35-40 GB/s with 30 blocks, 40-42 with 60, 42-44 with 120 (bench_kernels).
+constexpr int kQ8VnniPrefetchBlocks = 120;  // ~4 KB ahead
 
 MM_TARGET_AVX2 void f16_row_avx2(const uint16_t* src, int64_t n, float* out) {
   int64_t i = 0;
@@ -99,6 +102,81 @@ MM_TARGET_AVX2 void dot_q8_vectors_avx2(const BlockQ8_0* w, const Q8Activation* 
   for (int s = 0; s < S; ++s) out[s * out_stride] = hsum256(_mm256_add_ps(acc0[s], acc1[s]));
 }
 
+// The AVX-512 VNNI form of dot_q8_avx2, two blocks per 512-bit step. vpdpbusd sums the same four
+// adjacent products into each int32 lane as maddubs + madd do (exactly: integers), the low half
+// of the accumulator is dot_q8_avx2's acc0 (even blocks) and the high half its acc1, and the
+// scales are the same f32 products: the result is dot_q8_avx2's bit for bit.
+MM_TARGET_AVX512_BF16 inline __m512i q8_pair_values(const BlockQ8_0* w) {
+  return _mm512_inserti64x4(_mm512_castsi256_si512(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w[0].qs))),
+                            _mm256_loadu_si256(reinterpret_cast<const __m256i*>(w[1].qs)), 1);
+}
+
+// (16) the scales of blocks w[0] and w[1], each eight times.
+MM_TARGET_AVX512_BF16 inline __m512 q8_pair_scales(const BlockQ8_0* w) {
+  const __m256i d = _mm256_inserti128_si256(_mm256_castsi128_si256(_mm_set1_epi16(static_cast<short>(w[0].d))),
+                                            _mm_set1_epi16(static_cast<short>(w[1].d)), 1);
+  return _mm512_cvtph_ps(d);
+}
+
+// |w| as unsigned bytes times x with w's sign, as sign_epi8 gives it (where w is 0, |w| is 0).
+MM_TARGET_AVX512_BF16 inline __m512 q8_pair_dot(__m512i w_abs, __mmask64 w_negative, const int8_t* x) {
+  const __m512i xq = _mm512_loadu_si512(x);
+  const __m512i x_signed = _mm512_mask_sub_epi8(xq, w_negative, _mm512_setzero_si512(), xq);
+  return _mm512_cvtepi32_ps(_mm512_dpbusd_epi32(_mm512_setzero_si512(), w_abs, x_signed));
+}
+
+// The odd last block: dot_q8_avx2's step on acc0.
+MM_TARGET_AVX512_BF16 inline __m256 q8_last_block(const BlockQ8_0& w, const Q8Activation& x, int b, __m256 acc) {
+  const __m256i wq = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(w.qs));
+  const __m256i xq = _mm256_load_si256(reinterpret_cast<const __m256i*>(x.qs + 32 * b));
+  const __m256i x_signed = _mm256_mask_sub_epi8(xq, _mm256_movepi8_mask(wq), _mm256_setzero_si256(), xq);
+  const __m256 sum = _mm256_cvtepi32_ps(_mm256_dpbusd_epi32(_mm256_setzero_si256(), _mm256_abs_epi8(wq), x_signed));
+  return _mm256_fmadd_ps(_mm256_set1_ps(_cvtsh_ss(w.d) * x.d[b]), sum, acc);
+}
+
+MM_TARGET_AVX512_BF16 float dot_q8_vnni(const BlockQ8_0* w, const Q8Activation& x) {
+  __m512 acc = _mm512_setzero_ps();
+  int b = 0;
+  for (; b + 2 <= x.n_blocks; b += 2) {
+    _mm_prefetch(reinterpret_cast<const char*>(w + b + kQ8VnniPrefetchBlocks), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(w + b + 1 + kQ8VnniPrefetchBlocks), _MM_HINT_T0);
+    const __m512i wq = q8_pair_values(w + b);
+    const __m512 sum = q8_pair_dot(_mm512_abs_epi8(wq), _mm512_movepi8_mask(wq), x.qs + 32 * b);
+    acc = _mm512_fmadd_ps(_mm512_mul_ps(q8_pair_scales(w + b), _mm512_loadu_ps(x.d8 + 8 * b)), sum, acc);
+  }
+  __m256 acc0 = _mm512_castps512_ps256(acc);
+  const __m256 acc1 = _mm512_extractf32x8_ps(acc, 1);
+  if (b < x.n_blocks) acc0 = q8_last_block(w[b], x, b, acc0);
+  return hsum256(_mm256_add_ps(acc0, acc1));
+}
+
+// dot_q8_vnni of one row against S activations, the row's blocks read and prepared once.
+template <int S>
+MM_TARGET_AVX512_BF16 void dot_q8_vectors_vnni(const BlockQ8_0* w, const Q8Activation* x, float* out, int64_t out_stride) {
+  __m512 acc[S];
+  for (int s = 0; s < S; ++s) acc[s] = _mm512_setzero_ps();
+  const int nb = x[0].n_blocks;
+  int b = 0;
+  for (; b + 2 <= nb; b += 2) {
+    _mm_prefetch(reinterpret_cast<const char*>(w + b + kQ8VnniPrefetchBlocks), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(w + b + 1 + kQ8VnniPrefetchBlocks), _MM_HINT_T0);
+    const __m512i wq = q8_pair_values(w + b);
+    const __m512i w_abs = _mm512_abs_epi8(wq);
+    const __mmask64 w_negative = _mm512_movepi8_mask(wq);
+    const __m512 dw = q8_pair_scales(w + b);
+    for (int s = 0; s < S; ++s) {
+      const __m512 sum = q8_pair_dot(w_abs, w_negative, x[s].qs + 32 * b);
+      acc[s] = _mm512_fmadd_ps(_mm512_mul_ps(dw, _mm512_loadu_ps(x[s].d8 + 8 * b)), sum, acc[s]);
+    }
+  }
+  for (int s = 0; s < S; ++s) {
+    __m256 acc0 = _mm512_castps512_ps256(acc[s]);
+    const __m256 acc1 = _mm512_extractf32x8_ps(acc[s], 1);
+    if (b < nb) acc0 = q8_last_block(w[b], x[s], b, acc0);
+    out[s * out_stride] = hsum256(_mm256_add_ps(acc0, acc1));
+  }
+}
+
 float dot_q8_portable(const BlockQ8_0* w, const Q8Activation& x) {
   float acc = 0.0f;
   for (int b = 0; b < x.n_blocks; ++b) {
@@ -109,7 +187,127 @@ float dot_q8_portable(const BlockQ8_0* w, const Q8Activation& x) {
   return acc;
 }
 
+// R bf16 rows against xb by vdpbf16ps.
+template <int R>
+MM_TARGET_AVX512_BF16 inline void dot_rows_bf16_dp_avx512(const uint16_t* w, int64_t ldw, const uint16_t* xb, int k,
+                                                         float* out) {
+  __m512 acc0[R], acc1[R];
+  for (int r = 0; r < R; ++r) {
+    acc0[r] = _mm512_setzero_ps();
+    acc1[r] = _mm512_setzero_ps();
+  }
+  int p = 0;
+  for (; p + 64 <= k; p += 64) {
+    const auto x0 = (__m512bh)_mm512_load_si512(xb + p);
+    const auto x1 = (__m512bh)_mm512_load_si512(xb + p + 32);
+    for (int r = 0; r < R; ++r) {
+      const uint16_t* wr = w + r * ldw + p;
+      acc0[r] = _mm512_dpbf16_ps(acc0[r], (__m512bh)_mm512_loadu_si512(wr), x0);
+      acc1[r] = _mm512_dpbf16_ps(acc1[r], (__m512bh)_mm512_loadu_si512(wr + 32), x1);
+    }
+  }
+  if (p < k) {
+    const int n = std::min(32, k - p);
+    const auto mask = static_cast<__mmask32>(n == 32 ? ~0u : (1u << n) - 1u);
+    const auto x0 = (__m512bh)_mm512_load_si512(xb + p);
+    for (int r = 0; r < R; ++r) {
+      acc0[r] = _mm512_dpbf16_ps(acc0[r], (__m512bh)_mm512_maskz_loadu_epi16(mask, w + r * ldw + p), x0);
+    }
+    p += 32;
+  }
+  if (p < k) {
+    const auto mask = static_cast<__mmask32>((1u << (k - p)) - 1u);
+    const auto x1 = (__m512bh)_mm512_load_si512(xb + p);
+    for (int r = 0; r < R; ++r) {
+      acc1[r] = _mm512_dpbf16_ps(acc1[r], (__m512bh)_mm512_maskz_loadu_epi16(mask, w + r * ldw + p), x1);
+    }
+  }
+  for (int r = 0; r < R; ++r) out[r] = _mm512_reduce_add_ps(_mm512_add_ps(acc0[r], acc1[r]));
+}
+
+// One bf16 row against S vectors, the row loaded once per step: per vector the operations of
+// dot_rows_bf16_dp_avx512.
+template <int S>
+MM_TARGET_AVX512_BF16 void dot_row_bf16_dp_vectors_avx512(const uint16_t* w, const uint16_t* const* xb, int k,
+                                                          float* out, int64_t out_stride) {
+  __m512 acc0[S], acc1[S];
+  for (int s = 0; s < S; ++s) {
+    acc0[s] = _mm512_setzero_ps();
+    acc1[s] = _mm512_setzero_ps();
+  }
+  int p = 0;
+  for (; p + 64 <= k; p += 64) {
+    const auto w0 = (__m512bh)_mm512_loadu_si512(w + p);
+    const auto w1 = (__m512bh)_mm512_loadu_si512(w + p + 32);
+    for (int s = 0; s < S; ++s) {
+      acc0[s] = _mm512_dpbf16_ps(acc0[s], w0, (__m512bh)_mm512_load_si512(xb[s] + p));
+      acc1[s] = _mm512_dpbf16_ps(acc1[s], w1, (__m512bh)_mm512_load_si512(xb[s] + p + 32));
+    }
+  }
+  if (p < k) {
+    const int n = std::min(32, k - p);
+    const auto w0 = (__m512bh)_mm512_maskz_loadu_epi16(static_cast<__mmask32>(n == 32 ? ~0u : (1u << n) - 1u), w + p);
+    for (int s = 0; s < S; ++s) acc0[s] = _mm512_dpbf16_ps(acc0[s], w0, (__m512bh)_mm512_load_si512(xb[s] + p));
+    p += 32;
+  }
+  if (p < k) {
+    const auto w1 = (__m512bh)_mm512_maskz_loadu_epi16(static_cast<__mmask32>((1u << (k - p)) - 1u), w + p);
+    for (int s = 0; s < S; ++s) acc1[s] = _mm512_dpbf16_ps(acc1[s], w1, (__m512bh)_mm512_load_si512(xb[s] + p));
+  }
+  for (int s = 0; s < S; ++s) out[s * out_stride] = _mm512_reduce_add_ps(_mm512_add_ps(acc0[s], acc1[s]));
+}
+
+MM_TARGET_AVX512_BF16 void round_bf16_avx512(const float* x, int k, uint16_t* out) {
+  int i = 0;
+  for (; i + 16 <= k; i += 16) {
+    _mm256_store_si256(reinterpret_cast<__m256i*>(out + i), (__m256i)_mm512_cvtneps_pbh(_mm512_loadu_ps(x + i)));
+  }
+  if (i < k) {
+    const auto mask = static_cast<__mmask16>((1u << (k - i)) - 1u);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(out + i), (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(mask, x + i)));
+  }
+}
+
 }  // namespace
+
+size_t bf16_activation_floats(int k) { return (size_t(k + 31) / 32) * 16; }
+
+const uint16_t* round_bf16_activation_into(const float* x, int k, float* buf) {
+  auto* out = reinterpret_cast<uint16_t*>(buf);
+  const int padded = (k + 31) / 32 * 32;
+  std::fill(out + k / 16 * 16, out + padded, uint16_t(0));
+  round_bf16_avx512(x, k, out);
+  return out;
+}
+
+void dot_rows_bf16_dp(const Matrix& w, int64_t r0, int64_t n_rows, const uint16_t* xb, float* out) {
+  const auto* rows = static_cast<const uint16_t*>(w.row(r0));
+  const int64_t ldw = w.row_stride;
+  const int k = int(w.cols);
+  int64_t r = 0;
+  // Eight rows at a time without software prefetch: on a Zen 5 VM, 2 threads, (5120, 1280)
+  // products, 0.69-0.73 of the read bandwidth, against 0.62-0.67 with two rows, 0.68 with four
+  // and 0.64-0.69 with eight and a 2 KB prefetch (bench_kernels).
+  for (; r + 8 <= n_rows; r += 8) dot_rows_bf16_dp_avx512<8>(rows + r * ldw, ldw, xb, k, out + r);
+  for (; r < n_rows; ++r) dot_rows_bf16_dp_avx512<1>(rows + r * ldw, ldw, xb, k, out + r);
+}
+
+void dot_rows_bf16_dp_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const uint16_t* const* xb,
+                              float* out, int64_t out_stride) {
+  const int k = int(w.cols);
+  for (int64_t r = 0; r < n_rows; ++r) {
+    const auto* row = static_cast<const uint16_t*>(w.row(r0 + r));
+    for (int s0 = 0; s0 < n_vectors; s0 += kVectorTile) {
+      float* o = out + s0 * out_stride + r;
+      switch (std::min(kVectorTile, n_vectors - s0)) {
+        case 1: dot_row_bf16_dp_vectors_avx512<1>(row, xb + s0, k, o, out_stride); break;
+        case 2: dot_row_bf16_dp_vectors_avx512<2>(row, xb + s0, k, o, out_stride); break;
+        case 3: dot_row_bf16_dp_vectors_avx512<3>(row, xb + s0, k, o, out_stride); break;
+        default: dot_row_bf16_dp_vectors_avx512<4>(row, xb + s0, k, o, out_stride); break;
+      }
+    }
+  }
+}
 
 void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* out) {
   const void* src = static_cast<const char*>(row) + dtype_row_bytes(dtype, first);
@@ -125,14 +323,17 @@ void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* o
 }
 
 size_t q8_activation_floats(int k) {
-  // nb scales rounded up to 8 floats, so the int8 values start on a 32-byte boundary.
-  return ((size_t(k / kQ8Block) + 7) & ~size_t(7)) + size_t(k) / 4;
+  // nb scales rounded up to 8 floats, so the int8 values start on a 32-byte boundary; then the
+  // int8 values (k bytes) and the scales eight times each.
+  const size_t nb = size_t(k / kQ8Block);
+  return ((nb + 7) & ~size_t(7)) + size_t(k) / 4 + 8 * nb;
 }
 
 Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf) {
   const int nb = k / kQ8Block;
   float* d = buf;
   auto* qs = reinterpret_cast<int8_t*>(buf + ((size_t(nb) + 7) & ~size_t(7)));
+  float* d8 = reinterpret_cast<float*>(qs + k);
   for (int b = 0; b < nb; ++b) {
     const float* xb = x + b * kQ8Block;
     float amax = 0.0f;
@@ -140,11 +341,12 @@ Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf) {
     const float db = amax / 127.0f;
     const float inv = db != 0.0f ? 1.0f / db : 0.0f;
     d[b] = db;
+    std::fill(d8 + 8 * b, d8 + 8 * b + 8, db);
     for (int i = 0; i < kQ8Block; ++i) {
       qs[b * kQ8Block + i] = static_cast<int8_t>(std::clamp(std::nearbyint(xb[i] * inv), -127.0f, 127.0f));
     }
   }
-  return {d, qs, nb};
+  return {d, qs, d8, nb};
 }
 
 Q8Activation quantize_q8_activation(const float* x, int k, int slot) {
@@ -152,22 +354,32 @@ Q8Activation quantize_q8_activation(const float* x, int k, int slot) {
 }
 
 void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation& x, float* out) {
-  const bool simd = active_isa() != Isa::portable;
+  const Isa isa = active_isa();
   for (int64_t r = 0; r < n_rows; ++r) {
     const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
-    out[r] = simd ? dot_q8_avx2(row, x) : dot_q8_portable(row, x);
+    out[r] = isa == Isa::avx512_bf16 ? dot_q8_vnni(row, x) : isa != Isa::portable ? dot_q8_avx2(row, x)
+                                                                                  : dot_q8_portable(row, x);
   }
 }
 
 void dot_rows_q8_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const Q8Activation* x,
                          float* out, int64_t out_stride) {
-  const bool simd = active_isa() != Isa::portable;
+  const Isa isa = active_isa();
   for (int64_t r = 0; r < n_rows; ++r) {
     const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
     for (int s0 = 0; s0 < n_vectors; s0 += kVectorTile) {
       float* o = out + s0 * out_stride + r;
-      if (!simd) {
+      if (isa == Isa::portable) {
         for (int s = s0; s < std::min(n_vectors, s0 + kVectorTile); ++s) out[s * out_stride + r] = dot_q8_portable(row, x[s]);
+        continue;
+      }
+      if (isa == Isa::avx512_bf16) {
+        switch (std::min(kVectorTile, n_vectors - s0)) {
+          case 1: dot_q8_vectors_vnni<1>(row, x + s0, o, out_stride); break;
+          case 2: dot_q8_vectors_vnni<2>(row, x + s0, o, out_stride); break;
+          case 3: dot_q8_vectors_vnni<3>(row, x + s0, o, out_stride); break;
+          default: dot_q8_vectors_vnni<4>(row, x + s0, o, out_stride); break;
+        }
         continue;
       }
       switch (std::min(kVectorTile, n_vectors - s0)) {

@@ -1,5 +1,5 @@
 // Kernel throughput: GEMM GFLOP/s on the decoder's prefill shapes, matrix-vector GB/s against a
-// STREAM-like read bandwidth, and the batched matrix-vector products' aggregate rate. Usage: bench_kernels_bench [threads] [isa: portable|avx2|avx512]
+// STREAM-like read bandwidth, and the batched matrix-vector products' aggregate rate. Usage: bench_kernels [threads] [isa: as isa_name gives]
 #include <omp.h>
 
 #include <chrono>
@@ -22,8 +22,12 @@ static double now() {
 int main(int argc, char** argv) {
   const int threads = argc > 1 ? std::atoi(argv[1]) : 2;
   if (argc > 2) {
-    const std::string s = argv[2];
-    set_isa(s == "portable" ? Isa::portable : s == "avx2" ? Isa::avx2 : Isa::avx512);
+    Isa isa{};
+    if (!isa_from_name(argv[2], &isa)) {
+      std::fprintf(stderr, "bench_kernels: unknown instruction set '%s'\n", argv[2]);
+      return 2;
+    }
+    set_isa(isa);
   }
   std::printf("isa %s, %d threads\n", isa_name(active_isa()), threads);
 

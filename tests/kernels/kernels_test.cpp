@@ -264,7 +264,7 @@ TEST(Bf16, RoundsToNearestEven) {
   EXPECT_EQ(round_bf16(-2.5f), -2.5f);
 }
 
-INSTANTIATE_TEST_SUITE_P(AllIsas, KernelTest, ::testing::Values(Isa::portable, Isa::avx2, Isa::avx512),
+INSTANTIATE_TEST_SUITE_P(AllIsas, KernelTest, ::testing::Values(Isa::portable, Isa::avx2, Isa::avx512, Isa::avx512_bf16),
                          [](const ::testing::TestParamInfo<Isa>& info) { return std::string(isa_name(info.param)); });
 
 }  // namespace

@@ -1,9 +1,12 @@
 // Kernels on f16 / bf16 / q8_0 matrices, for every instruction set this CPU has: f16 and bf16
-// products equal the f32 products of the widened matrix bit for bit (matrix-vector and GEMM),
-// q8_0 GEMMs equal the widened GEMM, q8_0 matrix-vector products match their definition
-// (quantized activation, integer block sums), and nothing depends on the thread count.
+// products equal the f32 products of the widened matrix bit for bit (matrix-vector and GEMM;
+// bf16 matrix-vector products on avx512_bf16 instead match vdpbf16ps's definition), q8_0 GEMMs
+// equal the widened GEMM, q8_0 matrix-vector products match their definition (quantized
+// activation, integer block sums) and are the same bits with VNNI as with AVX2, and nothing
+// depends on the thread count.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <vector>
 
@@ -48,12 +51,14 @@ TEST_P(TypedTest, RowsConvertExactly) {
   }
 }
 
+// Short rows (prefetching path), rows with tails of every kind, long rows.
+constexpr int kMatvecShapes[][2] = {{1, 1}, {37, 300}, {64, 128}, {70, 17}, {9, 1000}, {130, 1280}, {5, 33}, {11, 5120}};
+
 TEST_P(TypedTest, HalfPrecisionMatvecEqualsWidened) {
-  // Short rows (prefetching path), rows with tails of every kind, long rows.
-  const int shapes[][2] = {{1, 1}, {37, 300}, {64, 128}, {70, 17}, {9, 1000}, {130, 1280}, {5, 33}};
   uint64_t seed = 10;
   for (DType dtype : {DType::f16, DType::bf16}) {
-    for (const auto& sh : shapes) {
+    if (dtype == DType::bf16 && GetParam() == Isa::avx512_bf16) continue;  // Bf16DotProductMatchesItsDefinition
+    for (const auto& sh : kMatvecShapes) {
       const int n = sh[0], k = sh[1];
       const Stored w = make_stored(dtype, n, k, seed++);
       const auto x = random_vec(size_t(k), seed++);
@@ -63,6 +68,51 @@ TEST_P(TypedTest, HalfPrecisionMatvecEqualsWidened) {
       matvec(w.widened.data(), k, x.data(), bias.data(), want.data(), n, k, 2);
       ASSERT_EQ(got, want) << dtype_name(dtype) << " n=" << n << " k=" << k;
     }
+  }
+}
+
+// vdpbf16ps on x rounded to bf16: within float summation error of the exact sum of those
+// products (each lane adds k / 16 products, then 5 steps combine the lanes).
+TEST_P(TypedTest, Bf16DotProductMatchesItsDefinition) {
+  if (GetParam() != Isa::avx512_bf16) GTEST_SKIP() << "bf16 products are widened on " << isa_name(GetParam());
+  uint64_t seed = 20;
+  for (const auto& sh : kMatvecShapes) {
+    const int n = sh[0], k = sh[1];
+    const Stored w = make_stored(DType::bf16, n, k, seed++);
+    const auto x = random_vec(size_t(k), seed++);
+    std::vector<float> got(n), want(n);
+    matvec(w.view(), x.data(), nullptr, got.data(), 2);
+    ref::matvec_bf16_dot(reinterpret_cast<const uint16_t*>(w.bytes.data()), n, k, x.data(), want.data());
+    for (int r = 0; r < n; ++r) {
+      double mag = 0.0;
+      for (int p = 0; p < k; ++p) mag += std::fabs(double(w.widened[size_t(r) * k + p]) * x[p]);
+      const double bound = (k / 16.0 + 8.0) * 0x1p-24 * mag * 1.01 + 1e-30;
+      ASSERT_NEAR(got[r], want[r], bound) << "n=" << n << " k=" << k << " row " << r;
+    }
+  }
+}
+
+// vpdpbusd sums what maddubs + madd sum: the VNNI kernels give AVX2's bits, alone and batched.
+TEST_P(TypedTest, Q8VnniEqualsAvx2) {
+  if (GetParam() != Isa::avx512_bf16) GTEST_SKIP() << "no VNNI kernels on " << isa_name(GetParam());
+  uint64_t seed = 60;
+  for (const auto& sh : {std::array{1, 32}, std::array{37, 320}, std::array{64, 1280}, std::array{9, 96}}) {
+    const int n = sh[0], k = sh[1];
+    const Stored w = make_stored(DType::q8_0, n, k, seed++);
+    std::vector<std::vector<float>> x;
+    std::vector<const float*> xs;
+    for (int b = 0; b < 6; ++b) x.push_back(random_vec(size_t(k), seed++, 2.0f));
+    for (auto& v : x) xs.push_back(v.data());
+    std::vector<std::vector<float>> y[2];
+    for (int pass = 0; pass < 2; ++pass) {
+      set_isa(pass == 0 ? Isa::avx2 : Isa::avx512_bf16);
+      y[pass].assign(x.size() + 1, std::vector<float>(size_t(n)));
+      std::vector<float*> ys;
+      for (size_t b = 1; b < y[pass].size(); ++b) ys.push_back(y[pass][b].data());
+      matvec(w.view(), x[0].data(), nullptr, y[pass][0].data(), 2);
+      matvec_batch(w.view(), int(xs.size()), xs.data(), nullptr, ys.data(), 2);
+    }
+    for (size_t b = 0; b < y[0].size(); ++b) ASSERT_EQ(y[1][b], y[0][b]) << "n=" << n << " k=" << k << " output " << b;
   }
 }
 
@@ -236,7 +286,7 @@ TEST_P(TypedTest, AttentionOnHalfKvEqualsWidened) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(AllIsas, TypedTest, ::testing::Values(Isa::portable, Isa::avx2, Isa::avx512),
+INSTANTIATE_TEST_SUITE_P(AllIsas, TypedTest, ::testing::Values(Isa::portable, Isa::avx2, Isa::avx512, Isa::avx512_bf16),
                          [](const auto& info) { return std::string(isa_name(info.param)); });
 
 }  // namespace

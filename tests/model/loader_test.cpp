@@ -1,6 +1,7 @@
 // load_model: every tensor is used from the mapping in its stored dtype (nothing widened or
 // copied); a model stored as f16 / bf16 computes bit for bit what the same values given as f32
-// compute, a q8_0 model close to it; files the kernels cannot run are refused at load.
+// compute (bf16 close to it where vdpbf16ps runs), a q8_0 model close to it; files the kernels
+// cannot run are refused at load.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -13,6 +14,7 @@
 #include "../mesh/test_util.h"
 #include "model_test_util.h"
 #include "meshmosaic/core/random.h"
+#include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/loader.h"
 #include "meshmosaic/model/session.h"
 #include "meshmosaic/weights/writer.h"
@@ -85,13 +87,21 @@ TEST(LoadModel, ComputesInTheStoredDtype) {
     ASSERT_TRUE(reference.ok());
     const auto got = run_logits(loaded->model, config), want = run_logits(*reference, config);
     ASSERT_EQ(got.size(), want.size());
+    // vdpbf16ps reads the activations rounded to bf16; the widening kernels of lower ISAs are
+    // exact, and are checked here too.
+    const bool bf16_dot = dtype == DType::bf16 && kernels::best_isa() == kernels::Isa::avx512_bf16;
+    if (bf16_dot) {
+      kernels::set_isa(kernels::Isa::avx512);
+      EXPECT_EQ(run_logits(loaded->model, config), want) << "bf16 widened on avx512";
+      kernels::set_isa(kernels::best_isa());
+    }
     for (size_t s = 0; s < got.size(); ++s) {
       ASSERT_EQ(got[s].size(), size_t(config.decoder.vocab_size));
-      if (dtype != DType::q8_0) {
+      if (dtype != DType::q8_0 && !bf16_dot) {
         EXPECT_EQ(got[s], want[s]) << "step " << s;
         continue;
       }
-      // q8_0 decoding quantizes the activations: close, not equal.
+      // q8_0 decoding quantizes the activations, bf16 on avx512_bf16 rounds them: close, not equal.
       float scale = 0.0f, diff = 0.0f;
       for (size_t i = 0; i < got[s].size(); ++i) {
         scale = std::max(scale, std::fabs(want[s][i]));

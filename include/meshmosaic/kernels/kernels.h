@@ -12,9 +12,12 @@
 // - Every kernel that takes `n_threads` opens its own OpenMP parallel region. Work is split so that
 //   each output element is computed by exactly one thread in a fixed order: results are bitwise
 //   identical for any thread count.
-// - The instruction set (AVX-512, AVX2+FMA+F16C or portable C++) is chosen at run time from what the CPU
-//   supports; `set_isa` lets tests and benchmarks force a lower one. The scalar references the
-//   optimised kernels are tested against live in reference.h.
+// - The instruction set (AVX-512 with VNNI and BF16, AVX-512, AVX2+FMA+F16C or portable C++) is
+//   chosen at run time from what the CPU supports; `set_isa` lets tests and benchmarks force a lower
+//   one. The scalar references the optimised kernels are tested against live in reference.h.
+// - On AVX-512 with VNNI and BF16, q8_0 block dots use vpdpbusd (the same integer sums, so the same
+//   bits as AVX2's maddubs/madd), and bf16 matrix-vector products use vdpbf16ps on the activation
+//   rounded to bf16: those are not the widened f32 products (see matvec).
 #pragma once
 
 #include <cstdint>
@@ -23,7 +26,10 @@
 
 namespace mm::kernels {
 
-enum class Isa { portable = 0, avx2 = 1, avx512 = 2 };
+// Ordered: each level has every kernel of the levels below it. avx512: F, VL, DQ, BW;
+// avx512_bf16 adds VNNI and BF16 (Zen 4 and later, Sapphire Rapids, Cooper Lake).
+enum class Isa { portable = 0, avx2 = 1, avx512 = 2, avx512_bf16 = 3 };
+inline bool has_avx512(Isa isa) { return static_cast<int>(isa) >= static_cast<int>(Isa::avx512); }
 
 // The best instruction set this CPU and build support.
 Isa best_isa();
@@ -32,6 +38,8 @@ Isa active_isa();
 // Forces an instruction set (clamped to best_isa()). Not thread-safe; call before computing.
 void set_isa(Isa isa);
 const char* isa_name(Isa isa);
+// The instruction set isa_name calls `name`; false for any other name.
+bool isa_from_name(const char* name, Isa* isa);
 
 // ---- typed matrices ------------------------------------------------------------------------------
 

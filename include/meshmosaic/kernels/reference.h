@@ -26,4 +26,8 @@ void attention(const AttentionArgs& args);
 // summed in double.
 void matvec_q8_0(const BlockQ8_0* w, int n, int k, const float* x, float* y);
 
+// y (n) = w · x for a bf16 matrix w (n, k) as vdpbf16ps reads it: x rounded to bf16 (nearest,
+// ties to even), subnormal bf16 values of w or x as zero; summed in double.
+void matvec_bf16_dot(const uint16_t* w, int n, int k, const float* x, float* y);
+
 }  // namespace mm::kernels::ref
