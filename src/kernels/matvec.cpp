@@ -108,14 +108,18 @@ inline void dot_rows_portable(const typename E::T* w, int64_t ldw, const float* 
 // dot_rows_portable for that row: each result equals the single product's bit for bit.
 template <class E, int S>
 MM_TARGET_AVX512 inline void dot_row_vectors_avx512(const typename E::T* w, const float* const* x, int k, float* out,
-                                                    int64_t out_stride) {
+                                                    int64_t out_stride, int64_t ahead) {
   __m512 acc0[S], acc1[S];
   for (int s = 0; s < S; ++s) {
     acc0[s] = _mm512_setzero_ps();
     acc1[s] = _mm512_setzero_ps();
   }
+  constexpr int kLine = 64 / sizeof(typename E::T);  // elements per cache line
   int p = 0;
   for (; p + 32 <= k; p += 32) {
+    if (ahead) {
+      for (int q = 0; q < 32; q += kLine) _mm_prefetch(reinterpret_cast<const char*>(w + ahead + p + q), _MM_HINT_T0);
+    }
     const __m512 w0 = E::load16(w + p), w1 = E::load16(w + p + 16);
     for (int s = 0; s < S; ++s) {
       acc0[s] = _mm512_fmadd_ps(w0, _mm512_loadu_ps(x[s] + p), acc0[s]);
@@ -137,7 +141,7 @@ MM_TARGET_AVX512 inline void dot_row_vectors_avx512(const typename E::T* w, cons
 
 template <class E, int S>
 MM_TARGET_AVX2 inline void dot_row_vectors_avx2(const typename E::T* w, const float* const* x, int k, float* out,
-                                                int64_t out_stride) {
+                                                int64_t out_stride, int64_t ahead) {
   __m256 acc0[S], acc1[S];
   for (int s = 0; s < S; ++s) {
     acc0[s] = _mm256_setzero_ps();
@@ -145,6 +149,7 @@ MM_TARGET_AVX2 inline void dot_row_vectors_avx2(const typename E::T* w, const fl
   }
   int p = 0;
   for (; p + 16 <= k; p += 16) {
+    if (ahead) _mm_prefetch(reinterpret_cast<const char*>(w + ahead + p), _MM_HINT_T0);
     const __m256 w0 = E::load8(w + p), w1 = E::load8(w + p + 8);
     for (int s = 0; s < S; ++s) {
       acc0[s] = _mm256_fmadd_ps(w0, _mm256_loadu_ps(x[s] + p), acc0[s]);
@@ -159,11 +164,12 @@ MM_TARGET_AVX2 inline void dot_row_vectors_avx2(const typename E::T* w, const fl
 }
 
 template <class E, int S>
-void dot_row_vectors(Isa isa, const typename E::T* w, const float* const* x, int k, float* out, int64_t out_stride) {
+void dot_row_vectors(Isa isa, const typename E::T* w, const float* const* x, int k, float* out, int64_t out_stride,
+                     int64_t ahead) {
   if (has_avx512(isa)) {
-    dot_row_vectors_avx512<E, S>(w, x, k, out, out_stride);
+    dot_row_vectors_avx512<E, S>(w, x, k, out, out_stride, ahead);
   } else if (isa == Isa::avx2) {
-    dot_row_vectors_avx2<E, S>(w, x, k, out, out_stride);
+    dot_row_vectors_avx2<E, S>(w, x, k, out, out_stride, ahead);
   } else {
     for (int s = 0; s < S; ++s) dot_rows_portable<E, 1>(w, 0, x[s], k, out + s * out_stride);
   }
@@ -223,20 +229,27 @@ void dot_rows_typed(const typename E::T* w, int64_t ldw, const float* x, int k, 
   }
 }
 
+// The first tile of a row prefetches this far ahead in it: measured with 2 threads on a Zen 5 VM
+// (bench_kernels, three alternating runs), f32 at batch 2 1.40-1.44x batch 1 against 1.13-1.35x
+// without, f16 at batch 8 3.16-3.44x against 2.24-2.45x; q8_0 unchanged (its tiles prefetch).
+constexpr int64_t kTileAheadBytes = 2048;
+
 // Rows [0, n_rows) of w times each of the n_vectors x: out[s · out_stride + r].
 template <class E>
 void dot_rows_vectors_typed(const typename E::T* w, int64_t ldw, int k, int64_t n_rows, int n_vectors,
                             const float* const* x, float* out, int64_t out_stride) {
   const Isa isa = active_isa();
+  const int64_t ahead = kTileAheadBytes / int64_t(sizeof(typename E::T));
   for (int64_t r = 0; r < n_rows; ++r) {
     const typename E::T* row = w + r * ldw;
     for (int s0 = 0; s0 < n_vectors; s0 += detail::kVectorTile) {
       float* o = out + s0 * out_stride + r;
+      const int64_t a = s0 == 0 ? ahead : 0;  // the first tile of a row reads it from memory
       switch (std::min(detail::kVectorTile, n_vectors - s0)) {
-        case 1: dot_row_vectors<E, 1>(isa, row, x + s0, k, o, out_stride); break;
-        case 2: dot_row_vectors<E, 2>(isa, row, x + s0, k, o, out_stride); break;
-        case 3: dot_row_vectors<E, 3>(isa, row, x + s0, k, o, out_stride); break;
-        default: dot_row_vectors<E, 4>(isa, row, x + s0, k, o, out_stride); break;
+        case 1: dot_row_vectors<E, 1>(isa, row, x + s0, k, o, out_stride, a); break;
+        case 2: dot_row_vectors<E, 2>(isa, row, x + s0, k, o, out_stride, a); break;
+        case 3: dot_row_vectors<E, 3>(isa, row, x + s0, k, o, out_stride, a); break;
+        default: dot_row_vectors<E, 4>(isa, row, x + s0, k, o, out_stride, a); break;
       }
     }
   }
