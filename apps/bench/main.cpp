@@ -51,7 +51,9 @@ int main(int argc, char** argv) {
   CLI::Option* points = app.add_option("--points", o.n_points, "points of the encoder input (default: the config's)")
                             ->check(CLI::Range(1, 1 << 24));
   CLI::Option* full = app.add_flag("--no-full-window", no_full, "skip the full-window decoding figure (it needs a window-long prefill)");
-  CLI::Option* mesh = app.add_option("--mesh", q.mesh_path, "with --quality: tokens and points from this mesh (default random)")
+  CLI::Option* mesh = app.add_option("--mesh", q.mesh_path,
+                                     "with --quality: tokens and points from this mesh (" + mm::mesh_extensions(true) +
+                                         "; default random)")
                           ->needs(quality);
   app.add_option("--seed", q.seed, "with --quality: seed of the points and random tokens (default 0)")->needs(quality);
   std::string kv_type = "f32";
@@ -75,6 +77,7 @@ int main(int argc, char** argv) {
   app.add_option("--parallel-patches", replay.parallel_patches,
                  "with --replay: patches generated together (default " + std::to_string(mm::kDefaultParallelPatches) + ")")
       ->needs(replay_option);
+  mm::add_formats_flag(app);
   for (CLI::Option* engine_only : {steps, prefill, points, full, quality, batch}) replay_option->excludes(engine_only);
   for (CLI::Option* timing_only : {prefill, full, batch}) quality->excludes(timing_only);
   (void)mesh;

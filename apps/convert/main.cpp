@@ -13,7 +13,7 @@ int main(int argc, char** argv) {
   constexpr const char* tool = "meshmosaic-convert";
   std::string input, output;
   CLI::App app{"meshmosaic-convert: a mesh from one format to another, colours kept where both hold them", tool};
-  app.add_option("IN", input, "mesh (" + mm::mesh_extensions() + ")")->required();
+  app.add_option("IN", input, "mesh (" + mm::mesh_extensions(true) + ")")->required();
   app.add_option("OUT", output, "mesh to write (" + mm::mesh_extensions(true) + ")")->required();
   app.set_version_flag("--version", std::string(tool) + " " + mm::version_string());
   mm::add_formats_flag(app);

@@ -32,10 +32,10 @@ constexpr MeshFormatInfo kFormats[] = {
 
 std::span<const MeshFormatInfo> mesh_formats() { return kFormats; }
 
-std::string mesh_extensions(bool writable) {
+std::string mesh_extensions(bool meshes_only) {
   std::string out;
   for (const MeshFormatInfo& f : kFormats)
-    if (!writable || !f.points_only) (out += out.empty() ? "" : " ") += f.extension;
+    if (!meshes_only || !f.points_only) (out += out.empty() ? "" : " ") += f.extension;
   return out;
 }
 

@@ -7,12 +7,14 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <set>
 #include <thread>
 
 #include "../mesh/shapes.h"
 #include "../mesh/test_util.h"
 #include <nlohmann/json.hpp>
 
+#include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/io.h"
 #include "meshmosaic/mesh/preprocess.h"
 
@@ -208,6 +210,105 @@ TEST(MeshmosaicCli, KeepColorsCarriesVertexColours) {
   EXPECT_NE(plain.err.find("has no vertex or face colours; --keep-colors keeps none"), std::string::npos) << plain.err;
 }
 
+// --keep-colors from the other colour sources, each file written here by hand rather than by our
+// writers: an OBJ of `v x y z r g b` records and a glTF whose COLOR_0 is float VEC3 (the colour
+// again a linear function of the position), and a coloured PLY point cloud.
+TEST(MeshmosaicCli, KeepColorsFromObjGltfAndAColouredPointCloud) {
+  TempDir dir;
+  auto spot = read_mesh(testing_util::data_path("spot.obj"));
+  ASSERT_TRUE(spot.ok());
+  const BoundingBox box = bounding_box(*spot);
+  const auto channel_at = [&](const Vec3& p, int a) { return (p[a] - box.min[a]) / box.extent()[a]; };
+  std::string obj;
+  std::vector<float> floats;  // positions, then colours
+  for (const Vec3& v : spot->vertices) {
+    char line[160];
+    std::snprintf(line, sizeof(line), "v %.17g %.17g %.17g %.9f %.9f %.9f\n", v.x(), v.y(), v.z(), channel_at(v, 0),
+                  channel_at(v, 1), channel_at(v, 2));
+    obj += line;
+    for (int a = 0; a < 3; ++a) floats.push_back(static_cast<float>(v[a]));
+  }
+  for (const Vec3& v : spot->vertices)
+    for (int a = 0; a < 3; ++a) floats.push_back(static_cast<float>(channel_at(v, a)));
+  std::vector<uint32_t> indices;
+  for (const Face& f : spot->faces) {
+    obj += "f " + std::to_string(f[0] + 1) + " " + std::to_string(f[1] + 1) + " " + std::to_string(f[2] + 1) + "\n";
+    indices.insert(indices.end(), f.begin(), f.end());
+  }
+  testing_util::write_bytes(dir.file("spot.obj"), obj);
+  std::string bin(reinterpret_cast<const char*>(floats.data()), 4 * floats.size());
+  bin.append(reinterpret_cast<const char*>(indices.data()), 4 * indices.size());
+  testing_util::write_bytes(dir.file("spot.bin"), bin);
+  const size_t n = spot->n_vertices(), block = 12 * n;
+  const nlohmann::json gltf = {
+      {"asset", {{"version", "2.0"}}},
+      {"buffers", {{{"byteLength", bin.size()}, {"uri", "spot.bin"}}}},
+      {"bufferViews", {{{"buffer", 0}, {"byteLength", block}},
+                       {{"buffer", 0}, {"byteOffset", block}, {"byteLength", block}},
+                       {{"buffer", 0}, {"byteOffset", 2 * block}, {"byteLength", 4 * indices.size()}}}},
+      {"accessors", {{{"bufferView", 0}, {"componentType", 5126}, {"count", n}, {"type", "VEC3"}},
+                     {{"bufferView", 1}, {"componentType", 5126}, {"count", n}, {"type", "VEC3"}},
+                     {{"bufferView", 2}, {"componentType", 5125}, {"count", indices.size()}, {"type", "SCALAR"}}}},
+      {"meshes", {{{"primitives", {{{"attributes", {{"POSITION", 0}, {"COLOR_0", 1}}}, {"indices", 2}}}}}}},
+      {"nodes", {{{"mesh", 0}}}},
+      {"scenes", {{{"nodes", {0}}}}},
+      {"scene", 0}};
+  testing_util::write_bytes(dir.file("spot.gltf"), gltf.dump());
+  for (const char* in : {"spot.obj", "spot.gltf"}) {
+    const RunResult r = run("meshmosaic --oracle -q --keep-colors " + dir.file(in) + " " + dir.file("o.ply"), dir);
+    ASSERT_EQ(r.exit_code, 0) << in << ": " << r.err;
+    auto back = read_mesh(dir.file("o.ply"));
+    ASSERT_TRUE(back.ok()) << back.status().message();
+    ASSERT_EQ(back->vertex_colors.size(), back->n_vertices()) << in;
+    double worst = 0;
+    for (size_t i = 0; i < back->n_vertices(); ++i)
+      for (int a = 0; a < 3; ++a)
+        worst = std::max(worst, std::abs(back->vertex_colors[i][a] - 255 * channel_at(back->vertices[i], a)));
+    EXPECT_LE(worst, 3.0) << in;  // requantized positions and rounding, a few levels at most
+  }
+
+  // A PLY point cloud, red where x > 0 and blue elsewhere, on the unit sphere, through the demo
+  // model (--oracle needs faces). An output vertex takes the colour of the input surface nearest
+  // to it; on a sphere that lies on its side of x = 0 unless it is near the plane.
+  Rng rng(3);
+  std::string ply = "ply\nformat ascii 1.0\nelement vertex 1500\nproperty double x\nproperty double y\n"
+                    "property double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+  for (int i = 0; i < 1500; ++i) {
+    Vec3 d(rng.uniform() * 2 - 1, rng.uniform() * 2 - 1, rng.uniform() * 2 - 1);
+    if (d.norm() < 1e-3 || d.norm() > 1) {
+      --i;
+      continue;
+    }
+    d.normalize();
+    char line[160];
+    std::snprintf(line, sizeof(line), "%.17g %.17g %.17g %s\n", d.x(), d.y(), d.z(), d.x() > 0 ? "255 0 0" : "0 0 255");
+    ply += line;
+  }
+  testing_util::write_bytes(dir.file("ball.ply"), ply);
+  const RunResult cloud = run("meshmosaic --segment random --max-patch-tokens 120 -q --keep-colors " +
+                                  dir.file("ball.ply") + " " + dir.file("ball-out.ply"), dir, "MESHMOSAIC_MODEL=");
+  ASSERT_EQ(cloud.exit_code, 0) << cloud.err;
+  auto out = read_mesh(dir.file("ball-out.ply"));
+  ASSERT_TRUE(out.ok()) << out.status().message();
+  ASSERT_GT(out->n_vertices(), 0u);
+  ASSERT_EQ(out->vertex_colors.size(), out->n_vertices());
+  const Rgb red{255, 0, 0}, blue{0, 0, 255};
+  size_t sided = 0;
+  std::set<Rgb> seen;
+  for (size_t i = 0; i < out->n_vertices(); ++i) {
+    const Rgb& c = out->vertex_colors[i];
+    seen.insert(c);
+    EXPECT_TRUE(c == red || c == blue) << "vertex " << i << ": " << int(c[0]) << " " << int(c[1]) << " " << int(c[2]);
+    const double x = out->vertices[i].x();
+    if (std::abs(x) > 0.25) {
+      EXPECT_EQ(c, x > 0 ? red : blue) << "vertex " << i << " at x = " << x;
+      ++sided;
+    }
+  }
+  EXPECT_GT(sided, out->n_vertices() / 4);
+  EXPECT_EQ(seen.size(), 2u);  // both halves' colours reach the output
+}
+
 // Point clouds in: points sampled from spot (as .xyz with normals, a PLY of vertices only, a
 // .npy) run through the pipeline with a tiny model, segmented over their neighbour graph in
 // patches of at most --patch-faces points; the demo model runs on one too. What needs faces
@@ -316,10 +417,22 @@ TEST(MeshmosaicCli, OneListOfFormats) {
     EXPECT_NE(formats.out.find(std::string(f.extension) + "  " + std::string(f.name)), std::string::npos);
     EXPECT_NE(readme.find("| `" + std::string(f.extension) + "` |"), std::string::npos) << f.extension;
   }
-  for (const char* app : {"meshmosaic", "meshmosaic-eval", "meshmosaic-tokenize", "meshmosaic-trainset",
-                          "meshmosaic-render", "meshmosaic-convert"}) {
+  // An app's help offers the point cloud formats only where it reads point clouds; every app that
+  // takes a mesh names the mesh formats.
+  const std::pair<const char*, bool> apps[] = {
+      {"meshmosaic", true},           {"meshmosaic-eval", true},    {"meshmosaic-render", true},
+      {"meshmosaic-tokenize", false}, {"meshmosaic-trainset", false}, {"meshmosaic-convert", false},
+      {"meshmosaic-bench", false}};
+  for (const auto& [app, reads_points] : apps) {
     const RunResult help = run(std::string(app) + " --help", dir);
+    ASSERT_EQ(help.exit_code, 0) << app;
     EXPECT_NE(help.out.find(mesh_extensions(true)), std::string::npos) << app;
+    EXPECT_EQ(help.out.find(mesh_extensions()) != std::string::npos, reads_points) << app << ":\n" << help.out;
+    for (const MeshFormatInfo& f : mesh_formats())
+      if (f.points_only && !reads_points) {
+        EXPECT_EQ(help.out.find(std::string(f.extension) + " "), std::string::npos) << app << ": " << f.extension;
+        EXPECT_EQ(help.out.find(std::string(f.extension) + ")"), std::string::npos) << app << ": " << f.extension;
+      }
     EXPECT_EQ(run(std::string(app) + " --formats", dir).out, formats.out) << app;
   }
 }

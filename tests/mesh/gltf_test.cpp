@@ -172,6 +172,25 @@ std::string triangle_glb() {
   return glb(t.doc, t.bin);
 }
 
+// The triangle with a NaN x at its second corner.
+Triangle nan_triangle() {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float xyz[9] = {0, 0, 0, nan, 0, 0, 0, 1, 0};
+  return triangle(xyz);
+}
+
+// `bytes` as a base64 data URI, the way a .gltf embeds a buffer.
+std::string data_uri(const std::string& bytes) {
+  static const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out = "data:application/octet-stream;base64,";
+  for (size_t i = 0; i < bytes.size(); i += 3) {
+    uint32_t v = 0;
+    for (size_t k = 0; k < 3; ++k) v = v << 8 | (i + k < bytes.size() ? static_cast<uint8_t>(bytes[i + k]) : 0);
+    for (size_t k = 0; k < 4; ++k) out += k <= (bytes.size() - i) ? digits[(v >> (18 - 6 * k)) & 63] : '=';
+  }
+  return out;
+}
+
 struct BadCase {
   const char* name;
   const char* file;
@@ -229,12 +248,14 @@ std::vector<BadCase> bad_cases() {
   t = triangle();
   t.doc["nodes"] = {{{"scale", {1, 1e300, 1}}, {"children", {1}}}, {{"scale", {1, 1e300, 1}}, {"mesh", 0}}};
   cases.push_back({"infinite transform", "it.glb", glb(t.doc, t.bin), "infinite"});
-  {
-    const float nan = std::numeric_limits<float>::quiet_NaN();
-    const float xyz[9] = {0, 0, 0, nan, 0, 0, 0, 1, 0};
-    t = triangle(xyz);
-    cases.push_back({"NaN position", "n.glb", glb(t.doc, t.bin), "NaN or infinite"});
-  }
+  t = nan_triangle();
+  cases.push_back({"NaN position", "n.glb", glb(t.doc, t.bin), "NaN or infinite"});
+  // The same in a .gltf, its buffer embedded as a data URI and external (nan.bin, written by the test).
+  t = nan_triangle();
+  t.doc["buffers"][0]["uri"] = data_uri(t.bin);
+  cases.push_back({"NaN position, data URI", "nd.gltf", t.doc.dump(), "vertex 1 has a NaN or infinite coordinate"});
+  t.doc["buffers"][0]["uri"] = "nan.bin";
+  cases.push_back({"NaN position, external", "ne.gltf", t.doc.dump(), "vertex 1 has a NaN or infinite coordinate"});
   t = triangle();
   {
     const uint16_t idx[3] = {0, 1, 9};
@@ -263,6 +284,11 @@ std::vector<BadCase> bad_cases() {
            {"nope.bin", "missing external file 'nope.bin'"},
            {"../secret.bin", "a path leaving the file's folder"},
            {"sub/../../secret.bin", "a path leaving the file's folder"},
+           // Percent-encoded: the URI is decoded before it names a file, so "%2e%2e" is "..".
+           {"%2e%2e/secret.bin", "a path leaving the file's folder"},
+           {"%2E%2E%2Fsecret.bin", "a path leaving the file's folder"},
+           {"sub/%2e%2e/%2e%2e/secret.bin", "a path leaving the file's folder"},
+           {"%2Fetc%2Fpasswd", "an absolute path"},
            {"/etc/passwd", "an absolute path"},
            {"http://example.com/a.bin", "a URI with a scheme"},
            {"file:///etc/passwd", "a URI with a scheme"}}) {
@@ -276,6 +302,7 @@ std::vector<BadCase> bad_cases() {
 TEST(GltfBadInput, EveryCaseFailsCleanlyWithOneLine) {
   TempDir dir;
   write_bytes(dir.file("../secret.bin"), std::string(42, '\0'));
+  write_bytes(dir.file("nan.bin"), nan_triangle().bin);
   for (const BadCase& c : bad_cases()) {
     const std::string path = dir.file(c.file);
     write_bytes(path, c.bytes);
@@ -301,6 +328,129 @@ TEST(GltfBadInput, TheTriangleTheCasesBreakIsValid) {
   write_bytes(dir.file("t.bin"), t.bin);
   write_bytes(dir.file("t.gltf"), external.dump());
   EXPECT_TRUE(read_mesh(dir.file("t.gltf")).ok());
+}
+
+// ---- accessor types ----
+
+// A quad (two triangles) whose POSITION accessor is of `component_type` (glTF codes), each
+// element padded to 4 bytes as vertex attributes must be, placed by a node's scale and
+// translation, as KHR_mesh_quantization files place their positions.
+Triangle quantized_quad(int component_type, bool normalized, const std::vector<int>& raw) {
+  const size_t size = component_type == 5120 || component_type == 5121 ? 1 : 2;
+  const size_t stride = (3 * size + 3) / 4 * 4;
+  Triangle t;
+  t.bin.assign(4 * stride, '\0');
+  for (size_t i = 0; i < raw.size(); ++i) {
+    const int v = raw[i];
+    const uint16_t two = static_cast<uint16_t>(v);  // two's complement for the signed types
+    std::memcpy(t.bin.data() + (i / 3) * stride + (i % 3) * size, &two, size);  // little-endian
+  }
+  const uint16_t idx[6] = {0, 1, 2, 0, 2, 3};
+  t.bin.append(reinterpret_cast<const char*>(idx), sizeof(idx));
+  t.doc = {
+      {"asset", {{"version", "2.0"}}},
+      {"extensionsUsed", {"KHR_mesh_quantization"}},
+      {"extensionsRequired", {"KHR_mesh_quantization"}},
+      {"buffers", {{{"byteLength", t.bin.size()}}}},
+      {"bufferViews", {{{"buffer", 0}, {"byteLength", 4 * stride}, {"byteStride", stride}, {"target", 34962}},
+                       {{"buffer", 0}, {"byteOffset", 4 * stride}, {"byteLength", sizeof(idx)}, {"target", 34963}}}},
+      {"accessors", {{{"bufferView", 0}, {"componentType", component_type}, {"normalized", normalized},
+                      {"count", 4}, {"type", "VEC3"}},
+                     {{"bufferView", 1}, {"componentType", 5123}, {"count", 6}, {"type", "SCALAR"}}}},
+      {"meshes", {{{"primitives", {{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}}}}}},
+      {"nodes", {{{"mesh", 0}, {"scale", {0.5, 0.25, 2.0}}, {"translation", {1.0, -2.0, 3.0}}}}},
+      {"scenes", {{{"nodes", {0}}}}},
+      {"scene", 0},
+  };
+  return t;
+}
+
+// Every integer POSITION type, normalized or not, decodes by glTF 2.0's rules (section 3.11:
+// signed c / (2^(b-1) - 1) clamped at -1, unsigned c / (2^b - 1); unnormalized, the integer
+// itself) and is then placed by the node, in a .glb and in a .gltf with an external buffer.
+TEST(Gltf, IntegerPositionTypesDecodeByTheSpecsRules) {
+  struct TypeCase {
+    int component_type;
+    const char* name;
+    double max;  // 2^(b-1) - 1 or 2^b - 1: what normalization divides by
+    std::vector<int> raw;  // 4 vertices x 3, the type's extremes included
+  };
+  const TypeCase types[] = {
+      {5120, "byte", 127, {-128, 0, 0, 127, 0, 0, 0, 127, -127, 64, -64, 1}},
+      {5121, "unsigned byte", 255, {0, 0, 0, 255, 0, 0, 0, 255, 128, 1, 17, 200}},
+      {5122, "short", 32767, {-32768, 0, 0, 32767, 0, 0, 0, 32767, -32767, 1000, -1000, 1}},
+      {5123, "unsigned short", 65535, {0, 0, 0, 65535, 0, 0, 0, 65535, 32768, 1, 1000, 50000}},
+  };
+  const Vec3 scale(0.5, 0.25, 2.0), translation(1.0, -2.0, 3.0);
+  TempDir dir;
+  for (const TypeCase& type : types)
+    for (const bool normalized : {false, true}) {
+      const std::string what = std::string(type.name) + (normalized ? " normalized" : "");
+      const Triangle t = quantized_quad(type.component_type, normalized, type.raw);
+      json external = t.doc;
+      external["buffers"][0]["uri"] = "q.bin";
+      write_bytes(dir.file("q.bin"), t.bin);
+      write_bytes(dir.file("q.gltf"), external.dump());
+      write_bytes(dir.file("q.glb"), glb(t.doc, t.bin));
+      for (const char* file : {"q.glb", "q.gltf"}) {
+        auto mesh = read_mesh(dir.file(file));
+        ASSERT_TRUE(mesh.ok()) << what << " " << file << ": " << mesh.status().message();
+        EXPECT_EQ(mesh->n_faces(), 2u) << what << " " << file;
+        ASSERT_EQ(mesh->n_vertices(), 4u) << what << " " << file;
+        for (size_t v = 0; v < 4; ++v)
+          for (int a = 0; a < 3; ++a) {
+            const double c = type.raw[3 * v + a];
+            const double decoded = normalized ? std::max(c / type.max, -1.0) : c;
+            EXPECT_NEAR(mesh->vertices[v][a], scale[a] * decoded + translation[a], 1e-12)
+                << what << " " << file << " vertex " << v << " axis " << a << " (stored " << c << ")";
+          }
+      }
+    }
+}
+
+// COLOR_0 as glTF allows it besides our own normalized unsigned byte VEC4: float VEC3, float
+// VEC4 and normalized unsigned short VEC4 (c / 65535), each channel clamped to [0, 1] and
+// rounded to 8 bits, alpha dropped. The expected colours are worked out by hand from the values.
+TEST(Gltf, ColorAttributesOfEveryTypeBecomeVertexColours) {
+  const std::vector<float> float_rgba = {0.0f, 0.5f, 1.0f, 0.2f,  0.25f, 0.75f, 0.1f, 1.0f,  1.5f, -0.2f, 0.333f, 0.0f};
+  const std::vector<uint16_t> short_rgba = {0, 65535, 25700, 7,  32768, 257, 65534, 65535,  12345, 0, 1, 40000};
+  std::vector<float> float_rgb;
+  for (size_t i = 0; i < float_rgba.size(); ++i)
+    if (i % 4 != 3) float_rgb.push_back(float_rgba[i]);
+  // 0.5 * 255 = 127.5 rounds up; 0.1f * 255 = 25.500000380; 0.333f * 255 = 84.91; 25700 = 257 * 100.
+  const std::vector<Rgb> from_floats = {{0, 128, 255}, {64, 191, 26}, {255, 0, 85}};
+  const std::vector<Rgb> from_shorts = {{0, 255, 100}, {128, 1, 255}, {48, 0, 0}};
+  const auto bytes_of = [](const auto& values) {
+    return std::string(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(values[0]));
+  };
+  struct ColorCase {
+    const char* name;
+    int component_type;
+    const char* type;
+    std::string bytes;
+    std::vector<Rgb> expected;
+  };
+  const ColorCase cases[] = {
+      {"float VEC3", 5126, "VEC3", bytes_of(float_rgb), from_floats},
+      {"float VEC4", 5126, "VEC4", bytes_of(float_rgba), from_floats},
+      {"normalized unsigned short VEC4", 5123, "VEC4", bytes_of(short_rgba), from_shorts},
+  };
+  TempDir dir;
+  for (const ColorCase& c : cases) {
+    Triangle t = triangle();
+    const size_t at = t.bin.size() + 2;  // after the indices, 4-byte aligned
+    t.bin.resize(at, '\0');
+    t.bin += c.bytes;
+    t.doc["buffers"][0]["byteLength"] = t.bin.size();
+    t.doc["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", at}, {"byteLength", c.bytes.size()}});
+    t.doc["accessors"].push_back({{"bufferView", 2}, {"componentType", c.component_type}, {"count", 3},
+                                  {"type", c.type}, {"normalized", c.component_type != 5126}});
+    t.doc["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = 2;
+    write_bytes(dir.file("c.glb"), glb(t.doc, t.bin));
+    auto mesh = read_mesh(dir.file("c.glb"));
+    ASSERT_TRUE(mesh.ok()) << c.name << ": " << mesh.status().message();
+    EXPECT_EQ(mesh->vertex_colors, c.expected) << c.name;
+  }
 }
 
 // Without a default scene every scene is read; without scenes, every root node; without nodes,

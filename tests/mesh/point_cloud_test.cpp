@@ -15,11 +15,8 @@ namespace {
 using testing_util::TempDir;
 using testing_util::write_bytes;
 
-// A .npy file: `descr` as numpy writes it, `shape` as "(N, C)", `payload` the data bytes.
-std::string npy(const std::string& descr, const std::string& shape, const std::string& payload, bool fortran = false,
-                int version = 1) {
-  std::string header = "{'descr': '" + descr + "', 'fortran_order': " + (fortran ? "True" : "False") +
-                       ", 'shape': " + shape + ", }";
+// A .npy file of header dict `header` (padded as numpy pads it) and data bytes `payload`.
+std::string npy_with_header(std::string header, const std::string& payload, int version = 1) {
   const size_t prefix = version == 1 ? 10 : 12;
   while ((prefix + header.size() + 1) % 64 != 0) header += ' ';
   header += '\n';
@@ -34,6 +31,14 @@ std::string npy(const std::string& descr, const std::string& shape, const std::s
     out.append(reinterpret_cast<const char*>(&n), 4);
   }
   return out + header + payload;
+}
+
+// A .npy file: `descr` as numpy writes it, `shape` as "(N, C)", `payload` the data bytes.
+std::string npy(const std::string& descr, const std::string& shape, const std::string& payload, bool fortran = false,
+                int version = 1) {
+  return npy_with_header("{'descr': '" + descr + "', 'fortran_order': " + (fortran ? "True" : "False") +
+                             ", 'shape': " + shape + ", }",
+                         payload, version);
 }
 
 template <class T>
@@ -119,6 +124,11 @@ TEST(PointCloud, BadFilesFailWithOneLine) {
       {"t.npy", npy("<f4", "(4, 3)", three), "bytes of data"},
       {"h.npy", npy("<f4", "(100000000000000, 3)", three), "bytes of data"},
       {"n.npy", npy("<f4", "(3, 3)", bytes_of(std::vector<float>{0, 0, 0, nan, 0, 0, 0, 1, 0})), "NaN"},
+      {"ns.npy", npy_with_header("{'descr': '<f4', 'fortran_order': False, }", three), "malformed .npy header"},
+      {"nd.npy", npy_with_header("{'fortran_order': False, 'shape': (3, 3), }", three), "malformed .npy header"},
+      // The header's length field runs past the end of the file (version 1), or is cut itself (version 2).
+      {"th.npy", npy("<f4", "(3, 3)", three).substr(0, 40), "truncated .npy header"},
+      {"t2.npy", npy("<f4", "(3, 3)", three, false, 2).substr(0, 11), "truncated .npy header"},
       {"c.xyz", "0 0 0\n1 0 0 5\n", "expected 3 or 6 numbers"},
       {"x.xyz", "0 0 0 0 0 1\n1 0 0\n", "numbers where the first point had 6"},
       {"q.xyz", "0 0 0\n1 nan 0\n", "NaN"},
@@ -126,6 +136,13 @@ TEST(PointCloud, BadFilesFailWithOneLine) {
       {"e.xyz", "# nothing\n", "no points"},
       {"p.pts", "3\n0 0 0\n1 0 0\n", "declares 3 points but holds 2"},
       {"l.pts", "99999999999\n0 0 0\n", "more than the file holds"},
+      {"n.pts", "2\n0 0 0\n1 nan 0\n", "line 3: NaN or infinite value 'nan'"},
+      {"na.ply", "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\n"
+                 "end_header\n0 0 0\n1 nan 0\n",
+       "NaN or infinite"},
+      {"nb.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                 "property float z\nend_header\n" + bytes_of(std::vector<float>{0, 0, 0, 1, 0, 0, 0, nan, 0}),
+       "NaN or infinite"},
       {"f.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
                 "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
        "has faces"},

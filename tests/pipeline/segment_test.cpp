@@ -2,13 +2,17 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
+#include <numeric>
 #include <set>
 
 #include "../mesh/shapes.h"
 #include "../mesh/test_util.h"
+#include "meshmosaic/core/random.h"
 #include "meshmosaic/mesh/geometry.h"
 #include "meshmosaic/mesh/io.h"
+#include "meshmosaic/mesh/point_cloud.h"
 #include "meshmosaic/mesh/preprocess.h"
 #include "meshmosaic/pipeline/boundary.h"
 #include "meshmosaic/pipeline/face_graph.h"
@@ -508,6 +512,219 @@ TEST(Boundary, NearestFirstWithinMarginAndCapped) {
       }
   }
   EXPECT_TRUE(select_boundary_faces(Mesh{}, mesh, target, {512, margin}).empty());
+}
+
+// ---- point clouds: segmented over their neighbour graph (build_point_graph) ----
+
+// `n` points uniform on the unit sphere, with their exact normals.
+PointCloud sphere_cloud(size_t n, uint64_t seed) {
+  PointCloud cloud;
+  Rng rng(seed);
+  while (cloud.points.size() < n) {
+    const Vec3 d(rng.uniform() * 2 - 1, rng.uniform() * 2 - 1, rng.uniform() * 2 - 1);
+    if (d.norm() < 1e-3 || d.norm() > 1) continue;
+    cloud.points.push_back(d.normalized());
+    cloud.normals.push_back(d.normalized());
+  }
+  return cloud;
+}
+
+// Spot's surface sampled, with the faces' normals.
+PointCloud spot_cloud(size_t n) {
+  auto samples = sample_surface(load_clean("spot.obj"), n, 7);
+  EXPECT_TRUE(samples.ok());
+  PointCloud cloud;
+  if (samples.ok()) {
+    cloud.points = samples->points;
+    cloud.normals = samples->normals;
+  }
+  return cloud;
+}
+
+// Connected pieces of the graph within each label (every face one label: the graph's components).
+std::vector<int32_t> graph_pieces(const FaceGraph& g, const std::vector<int32_t>& labels, int32_t* n_pieces) {
+  std::vector<int32_t> piece(g.n_faces(), -1);
+  int32_t count = 0;
+  for (size_t s = 0; s < g.n_faces(); ++s) {
+    if (piece[s] >= 0) continue;
+    std::vector<int32_t> stack{static_cast<int32_t>(s)};
+    piece[s] = count;
+    while (!stack.empty()) {
+      const int32_t f = stack.back();
+      stack.pop_back();
+      for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k) {
+        const int32_t h = g.links[k].face;
+        if (piece[h] < 0 && labels[h] == labels[f]) {
+          piece[h] = count;
+          stack.push_back(h);
+        }
+      }
+    }
+    ++count;
+  }
+  *n_pieces = count;
+  return piece;
+}
+
+// The graph links each point to its k nearest (found here by brute force) and to the points that
+// have it among theirs, and to nothing else; both ways, with half the distance as the edge length
+// and the normals' dot as the dihedral. A sampled sphere's graph (8 nearest) is connected.
+TEST(PointGraph, SymmetricKNearestNeighboursConnectedOnASphere) {
+  const PointCloud cloud = sphere_cloud(1500, 1);
+  const Mesh elements = surface_elements(cloud);
+  const size_t n = cloud.points.size();
+  for (const int k : {4, 8}) {
+    const FaceGraph g = build_point_graph(elements, cloud.normals, k);
+    ASSERT_EQ(g.n_faces(), n) << k;
+    ASSERT_EQ(g.offsets.size(), n + 1) << k;
+    ASSERT_EQ(static_cast<size_t>(g.offsets[n]), g.links.size()) << k;
+    std::vector<std::set<int32_t>> nearest(n), linked(n);
+    std::vector<int32_t> others;
+    for (size_t f = 0; f < n; ++f) {
+      EXPECT_LT((g.centroids[f] - cloud.points[f]).norm(), 1e-12) << "a face stands for its point";
+      others.resize(n);
+      std::iota(others.begin(), others.end(), 0);
+      others.erase(others.begin() + static_cast<std::ptrdiff_t>(f));
+      std::partial_sort(others.begin(), others.begin() + k, others.end(), [&](int32_t a, int32_t b) {
+        return (g.centroids[a] - g.centroids[f]).squaredNorm() < (g.centroids[b] - g.centroids[f]).squaredNorm();
+      });
+      nearest[f].insert(others.begin(), others.begin() + k);
+      for (int32_t l = g.offsets[f]; l < g.offsets[f + 1]; ++l) {
+        const FaceLink& link = g.links[l];
+        ASSERT_NE(static_cast<size_t>(link.face), f) << "no link to itself";
+        if (l > g.offsets[f]) {
+          EXPECT_LT(g.links[l - 1].face, link.face) << "sorted, no duplicate";
+        }
+        linked[f].insert(link.face);
+        const double distance = (cloud.points[link.face] - cloud.points[f]).norm();
+        EXPECT_NEAR(link.edge_length, 0.5 * distance, 1e-6 * distance);
+        EXPECT_NEAR(link.cos_dihedral, cloud.normals[f].dot(cloud.normals[link.face]), 1e-6);
+      }
+    }
+    size_t asymmetric = 0, missing = 0, extra = 0;
+    for (size_t f = 0; f < n; ++f) {
+      EXPECT_GE(linked[f].size(), static_cast<size_t>(k));
+      for (int32_t b : linked[f]) {
+        asymmetric += linked[b].count(static_cast<int32_t>(f)) == 0;
+        extra += nearest[f].count(b) == 0 && nearest[b].count(static_cast<int32_t>(f)) == 0;
+      }
+      for (int32_t b : nearest[f]) missing += linked[f].count(b) == 0;
+    }
+    EXPECT_EQ(asymmetric, 0u) << k;
+    EXPECT_EQ(missing, 0u) << k;
+    EXPECT_EQ(extra, 0u) << k;
+    if (k == 8) {  // the default; 4 nearest may leave a few points in a group of their own
+      int32_t n_components = 0;
+      graph_pieces(g, std::vector<int32_t>(n, 0), &n_components);
+      EXPECT_EQ(n_components, 1);
+    }
+  }
+}
+
+// A point cloud segmented and ordered as meshmosaic does it (src/pipeline/run.cpp load_cloud):
+// auto patches hold at most --patch-faces points, random ones about as many on average, each
+// patch connected over the graph; the patches' adjacency is the graph's, and the patch order is
+// a breadth-first order of it from the lowest patch, so on a connected graph every patch after
+// the first touches an earlier one.
+TEST(Segmentation, PointCloudsInRandomAndAutoModes) {
+  struct CloudCase {
+    const char* name;
+    PointCloud cloud;
+  };
+  const CloudCase clouds[] = {{"sphere", sphere_cloud(3000, 2)}, {"spot", spot_cloud(3000)}};
+  const ModeCase modes[] = {{"auto", 300}, {"auto", 1000}, {"random", 300}, {"random", 700}};
+  for (const CloudCase& c : clouds) {
+    const Mesh elements = surface_elements(c.cloud);
+    const size_t n = elements.n_faces();
+    ASSERT_EQ(n, c.cloud.points.size()) << c.name;
+    const FaceGraph g = build_point_graph(elements, c.cloud.normals);
+    int32_t n_components = 0;
+    graph_pieces(g, std::vector<int32_t>(n, 0), &n_components);
+    if (std::string(c.name) == "sphere") {
+      ASSERT_EQ(n_components, 1);
+    }
+    std::vector<int32_t> identity(n);
+    std::iota(identity.begin(), identity.end(), 0);
+    for (const ModeCase& mc : modes)
+      for (const uint64_t seed : {uint64_t(1), uint64_t(2)}) {
+        const std::string what = std::string(c.name) + " " + mc.mode + " " + std::to_string(mc.patch_faces) +
+                                 " seed " + std::to_string(seed);
+        auto options = parse_segment_mode(mc.mode);
+        ASSERT_TRUE(options.ok());
+        options->patch_faces = mc.patch_faces;
+        options->seed = seed;
+        auto seg = segment_mesh(elements, *options, identity, n, &g);
+        ASSERT_TRUE(seg.ok()) << what << ": " << seg.status().message();
+        ASSERT_EQ(seg->labels.size(), n) << what;
+        std::vector<int> size(seg->n_patches, 0);
+        for (int32_t l : seg->labels) {
+          ASSERT_GE(l, 0) << what;
+          ASSERT_LT(l, seg->n_patches) << what;
+          ++size[l];
+        }
+        for (int s : size) EXPECT_GT(s, 0) << what;  // labels are compact
+        // Connected over the graph, except where a component too small to stand alone joined a
+        // patch (auto): none does on a connected graph.
+        int32_t n_pieces = 0;
+        const std::vector<int32_t> piece = graph_pieces(g, seg->labels, &n_pieces);
+        std::vector<std::set<int32_t>> pieces_of(seg->n_patches);
+        for (size_t f = 0; f < n; ++f) pieces_of[seg->labels[f]].insert(piece[f]);
+        for (int32_t l = 0; l < seg->n_patches; ++l) {
+          if (std::string(mc.mode) == "random" || n_components == 1) {
+            EXPECT_EQ(pieces_of[l].size(), 1u) << what << " patch " << l;
+          }
+          if (std::string(mc.mode) == "auto" && pieces_of[l].size() == 1) {
+            EXPECT_LE(size[l], mc.patch_faces) << what << " patch " << l;
+          }
+        }
+        if (std::string(mc.mode) == "random") {
+          // N_seg = round(N / patch_faces x U[0.5, 2.5]) cells at least, each a patch or more.
+          EXPECT_GE(seg->n_patches, std::lround(0.5 * static_cast<double>(n) / mc.patch_faces)) << what;
+        } else {
+          EXPECT_GE(seg->n_patches, static_cast<int32_t>((n + mc.patch_faces - 1) / mc.patch_faces)) << what;
+        }
+
+        const auto patches = describe_patches(elements, seg->labels, seg->n_patches, &g);
+        ASSERT_EQ(patches.size(), static_cast<size_t>(seg->n_patches)) << what;
+        std::vector<std::set<int32_t>> adjacent(seg->n_patches);
+        for (size_t f = 0; f < n; ++f)
+          for (int32_t k = g.offsets[f]; k < g.offsets[f + 1]; ++k)
+            if (seg->labels[g.links[k].face] != seg->labels[f]) adjacent[seg->labels[f]].insert(seg->labels[g.links[k].face]);
+        for (int32_t p = 0; p < seg->n_patches; ++p)
+          EXPECT_EQ(patches[p].neighbours, std::vector<int32_t>(adjacent[p].begin(), adjacent[p].end())) << what;
+
+        for (int up = 0; up < 3; ++up) {
+          const auto order = bfs_patch_order(patches, up);
+          ASSERT_EQ(order.size(), patches.size()) << what;
+          std::vector<int32_t> position(patches.size(), -1);
+          for (size_t i = 0; i < order.size(); ++i) {
+            ASSERT_GE(order[i], 0) << what;
+            ASSERT_LT(order[i], seg->n_patches) << what;
+            ASSERT_EQ(position[order[i]], -1) << what << ": patch " << order[i] << " twice";
+            position[order[i]] = static_cast<int32_t>(i);
+          }
+          for (const PatchInfo& q : patches) EXPECT_LE(patches[order[0]].centroid[up], q.centroid[up]) << what;
+          // Breadth first: a patch's parent (its earliest neighbour in the order) comes before it,
+          // and parents come in the order of their children. A patch with no earlier neighbour
+          // starts a component of the adjacency: only the first when the graph is connected.
+          int32_t last_parent = -1, restarts = 0;
+          for (size_t i = 0; i < order.size(); ++i) {
+            int32_t parent = static_cast<int32_t>(order.size());
+            for (int32_t q : patches[order[i]].neighbours) parent = std::min(parent, position[q]);
+            if (parent >= static_cast<int32_t>(i)) {
+              ++restarts;
+              continue;
+            }
+            EXPECT_GE(parent, last_parent) << what << " up " << up << ": not breadth first at " << i;
+            last_parent = parent;
+          }
+          if (n_components == 1) {
+            EXPECT_EQ(restarts, 1) << what << " up " << up;
+          }
+          EXPECT_LE(restarts, n_components) << what << " up " << up;
+        }
+      }
+  }
 }
 
 }  // namespace

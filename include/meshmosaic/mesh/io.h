@@ -27,8 +27,8 @@ struct MeshFormatInfo {
 };
 std::span<const MeshFormatInfo> mesh_formats();
 // The extensions, space-separated: ".obj .ply .off .stl .drc .gltf .glb .xyz .pts .npy";
-// `writable`: only those a mesh can be written to.
-std::string mesh_extensions(bool writable = false);
+// `meshes_only`: only the formats that hold faces (every one of them can also be written).
+std::string mesh_extensions(bool meshes_only = false);
 
 // From the file extension (case-insensitive). Error names the path.
 Result<MeshFormat> mesh_format_from_path(const std::string& path);
