@@ -1,5 +1,6 @@
 // Typed rows: conversion of f16 / bf16 / q8_0 rows to f32 (the GEMM's packing, embedding
-// lookups), the q8_0 activation quantizer and the q8_0 × q8 dot products of the decoding path.
+// lookups), the q8_0 activation quantizer and the q8_0 × q8 dot products of the decoding path,
+// and the vdpbf16ps bf16 products of AVX-512 BF16.
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -134,23 +135,7 @@ MM_TARGET_AVX512_BF16 inline __m256 q8_last_block(const BlockQ8_0& w, const Q8Ac
   return _mm256_fmadd_ps(_mm256_set1_ps(_cvtsh_ss(w.d) * x.d[b]), sum, acc);
 }
 
-MM_TARGET_AVX512_BF16 float dot_q8_vnni(const BlockQ8_0* w, const Q8Activation& x) {
-  __m512 acc = _mm512_setzero_ps();
-  int b = 0;
-  for (; b + 2 <= x.n_blocks; b += 2) {
-    _mm_prefetch(reinterpret_cast<const char*>(w + b + kQ8VnniPrefetchBlocks), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(w + b + 1 + kQ8VnniPrefetchBlocks), _MM_HINT_T0);
-    const __m512i wq = q8_pair_values(w + b);
-    const __m512 sum = q8_pair_dot(_mm512_abs_epi8(wq), _mm512_movepi8_mask(wq), x.qs + 32 * b);
-    acc = _mm512_fmadd_ps(_mm512_mul_ps(q8_pair_scales(w + b), _mm512_loadu_ps(x.d8 + 8 * b)), sum, acc);
-  }
-  __m256 acc0 = _mm512_castps512_ps256(acc);
-  const __m256 acc1 = _mm512_extractf32x8_ps(acc, 1);
-  if (b < x.n_blocks) acc0 = q8_last_block(w[b], x, b, acc0);
-  return hsum256(_mm256_add_ps(acc0, acc1));
-}
-
-// dot_q8_vnni of one row against S activations, the row's blocks read and prepared once.
+// One row against S activations, the row's blocks read and prepared once (S = 1: one product).
 template <int S>
 MM_TARGET_AVX512_BF16 void dot_q8_vectors_vnni(const BlockQ8_0* w, const Q8Activation* x, float* out, int64_t out_stride) {
   __m512 acc[S];
@@ -286,8 +271,8 @@ void dot_rows_bf16_dp(const Matrix& w, int64_t r0, int64_t n_rows, const uint16_
   const int k = int(w.cols);
   int64_t r = 0;
   // Eight rows at a time without software prefetch: on a Zen 5 VM, 2 threads, (5120, 1280)
-  // products, 0.69-0.73 of the read bandwidth, against 0.62-0.67 with two rows, 0.68 with four
-  // and 0.64-0.69 with eight and a 2 KB prefetch (bench_kernels).
+  // products, 0.69-0.77 of the read bandwidth, against 0.62-0.67 two rows at a time, 0.68-0.73
+  // four (with or without a 2 KB prefetch) and 0.64-0.69 eight with that prefetch (bench_kernels).
   for (; r + 8 <= n_rows; r += 8) dot_rows_bf16_dp_avx512<8>(rows + r * ldw, ldw, xb, k, out + r);
   for (; r < n_rows; ++r) dot_rows_bf16_dp_avx512<1>(rows + r * ldw, ldw, xb, k, out + r);
 }
@@ -357,8 +342,11 @@ void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation
   const Isa isa = active_isa();
   for (int64_t r = 0; r < n_rows; ++r) {
     const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
-    out[r] = isa == Isa::avx512_bf16 ? dot_q8_vnni(row, x) : isa != Isa::portable ? dot_q8_avx2(row, x)
-                                                                                  : dot_q8_portable(row, x);
+    if (isa == Isa::avx512_bf16) {
+      dot_q8_vectors_vnni<1>(row, &x, out + r, 0);
+    } else {
+      out[r] = isa != Isa::portable ? dot_q8_avx2(row, x) : dot_q8_portable(row, x);
+    }
   }
 }
 
