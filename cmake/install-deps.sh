@@ -39,8 +39,9 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
-# The npm packages of the project, each folder pinned by its lock file: the Khronos glTF validator
-# and the browser driver of the tests (tests/node), three.js for the report page (examples/report).
+# The npm packages of the project, each folder pinned by its lock file: the Khronos glTF validator,
+# glTF Transform with Draco (the independent triangle count) and the browser driver of the tests
+# (tests/node), three.js for the report page (examples/report).
 root="$(cd "$(dirname "$0")/.." && pwd)"
 for folder in tests/node examples/report; do
   [ -f "$root/$folder/package-lock.json" ] || continue

@@ -2,6 +2,7 @@
 // table of the glTF formats, and the Khronos validator on what we write (where node is present).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -578,6 +579,50 @@ TEST(GltfWrite, KhronosValidatorAcceptsOurOutputAndCountsTheSamples) {
     }
   }
   EXPECT_EQ(lines, 3 + std::size(kSamples));
+}
+
+// Every sample reads with the face count an independent reader gives: glTF Transform, with
+// draco3dgltf decoding the Draco primitive (tests/node/count_triangles.mjs), counting each mesh
+// instance the node hierarchy reaches, in the scenes our reader picks. Our reader drops no face:
+// it assembles every triangle, strip and fan triangle, and read_mesh then only welds vertices
+// with identical coordinates (no sample has a degenerate or duplicate triangle either), so its
+// face count is the raw triangle count; it is compared here on the unwelded output all the same,
+// and so is kSamples' count. Runs where node is; cmake/install-deps.sh installs the modules.
+TEST(Gltf, SampleFaceCountsMatchAnIndependentReader) {
+  if (std::system("command -v node > /dev/null 2>&1") != 0) GTEST_SKIP() << "node is not installed";
+  const std::string node_dir = std::string(MM_TEST_DATA_DIR) + "/../node";
+  for (const char* module : {"@gltf-transform/core", "@gltf-transform/extensions", "draco3dgltf"})
+    ASSERT_TRUE(std::filesystem::exists(node_dir + "/node_modules/" + module))
+        << module << " is not installed: run cmake/install-deps.sh";
+  // kSamples names every glTF file of the folder.
+  for (const auto& entry : std::filesystem::directory_iterator(data_path("gltf"))) {
+    const std::string name = entry.path().filename().string();
+    if (entry.path().extension() != ".glb" && entry.path().extension() != ".gltf") continue;
+    EXPECT_TRUE(std::any_of(std::begin(kSamples), std::end(kSamples),
+                            [&](const Sample& s) { return name == s.file; }))
+        << name << " is not in kSamples";
+  }
+  std::string command = "node " + node_dir + "/count_triangles.mjs";
+  for (const Sample& s : kSamples) command.append(" ").append(gltf_sample(s.file));
+  FILE* pipe = popen(command.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string out;
+  char buffer[4096];
+  while (size_t n = std::fread(buffer, 1, sizeof(buffer), pipe)) out.append(buffer, n);
+  ASSERT_EQ(pclose(pipe), 0) << out;
+  const json counts = json::parse(out);
+  ASSERT_EQ(counts.size(), std::size(kSamples)) << out;
+  for (const Sample& s : kSamples) {
+    const std::string path = gltf_sample(s.file);
+    ASSERT_TRUE(counts.contains(path)) << path << " not in " << out;
+    const size_t independent = counts[path].get<size_t>();
+    ReadOptions raw;
+    raw.weld_exact_duplicates = false;
+    auto mesh = read_mesh(path, raw);
+    ASSERT_TRUE(mesh.ok()) << s.file << ": " << mesh.status().message();
+    EXPECT_EQ(mesh->n_faces(), independent) << s.file;
+    EXPECT_EQ(s.faces, independent) << s.file << ": kSamples disagrees with the independent reader";
+  }
 }
 
 }  // namespace
