@@ -266,8 +266,8 @@ struct PassActivations {
 
 void dot_rows_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const float* const* x,
                       const PassActivations& xp, float* out, int64_t out_stride) {
-  // One vector: the single product's kernels, which read rows ahead (prefetch, four f32 rows at a
-  // time) where the tiles read one row after another; the bits are the same either way.
+  // One vector: the single product's kernels, which read four f32 rows at a time and prefetch
+  // in-row (half, q8_0) where the tiles read one row after another; the bits are the same either way.
   if (n_vectors == 1) return detail::dot_rows(w, r0, n_rows, x[0], {xp.q8[0], xp.bf16[0]}, out);
   const int k = int(w.cols);
   switch (w.dtype) {
