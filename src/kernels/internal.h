@@ -18,6 +18,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <type_traits>
+#include <utility>
 
 #include "meshmosaic/kernels/kernels.h"
 
@@ -109,7 +110,20 @@ Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf);
 void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation& x, float* out);
 
 // Vectors per register tile of the batched products: each row of w is loaded once per tile.
+// AVX2's 16 registers hold the accumulators of four vectors; AVX-512's 32 those of eight.
 constexpr int kVectorTile = 4;
+constexpr int kVectorTileAvx512 = 8;
+
+// fn.template operator()<S>(s0) for the tiles [s0, s0 + S) of n_vectors, S ≤ Max each.
+template <int Max, class Fn>
+inline void for_each_vector_tile(int n_vectors, Fn&& fn) {
+  for (int s0 = 0; s0 < n_vectors; s0 += Max) {
+    const int n = n_vectors - s0 < Max ? n_vectors - s0 : Max;
+    [&]<int... I>(std::integer_sequence<int, I...>) {
+      ((n == I + 1 ? (fn.template operator()<I + 1>(s0), true) : false) || ...);
+    }(std::make_integer_sequence<int, Max>{});
+  }
+}
 
 // Rows [r0, r0 + n_rows) of the q8_0 w times each of the n_vectors quantized x: out[s · out_stride
 // + r], each value what dot_rows_q8 gives for that row and vector.

@@ -84,11 +84,8 @@ bool isa_from_name(const char* name, Isa* isa) {
 namespace detail {
 
 namespace {
-struct AlignedFree {
-  void operator()(float* p) const { ::operator delete[](p, std::align_val_t(64)); }
-};
 struct ScratchSlot {
-  std::unique_ptr<float[], AlignedFree> data;
+  AlignedArray<float> data;
   size_t size = 0;
 };
 constexpr int kScratchSlots = 6;
@@ -100,7 +97,7 @@ float* thread_scratch(int slot, size_t n_floats) {
   if (s.size < n_floats) {
     // Round up so that slightly larger requests later do not reallocate.
     const size_t size = (n_floats + n_floats / 4 + 63) & ~size_t(63);
-    s.data.reset(new (std::align_val_t(64)) float[size]);
+    s.data = aligned_array<float>(size);
     s.size = size;
   }
   return s.data.get();

@@ -106,25 +106,39 @@ inline void dot_rows_portable(const typename E::T* w, int64_t ldw, const float* 
 // The batched tiles: one row of w against S vectors, the row loaded once per step for all of
 // them. Per vector, the operations (and their order) of dot_rows_avx512 / dot_rows_avx2 /
 // dot_rows_portable for that row: each result equals the single product's bit for bit.
+//
+// The AVX-512 tile runs over columns [p0, p1) of the row (p0 a multiple of 32; p1 a multiple of
+// 32, or k): a slice starting past 0 takes the accumulators from `acc` (S, 2, 16), 64-byte
+// aligned, one ending before k leaves them there, the one ending at k sums them into out. A
+// register holds the same value in memory, so a row cut in slices sums exactly as the whole row.
+// `ahead`, when set, is prefetched along with the slice (the same offsets from it).
 template <class E, int S>
-MM_TARGET_AVX512 inline void dot_row_vectors_avx512(const typename E::T* w, const float* const* x, int k, float* out,
-                                                    int64_t out_stride, int64_t ahead) {
+MM_TARGET_AVX512 inline void dot_row_vectors_avx512(const typename E::T* w, const float* const* x, int p0, int p1, int k,
+                                                    float* acc, float* out, int64_t out_stride,
+                                                    const typename E::T* ahead) {
   __m512 acc0[S], acc1[S];
   for (int s = 0; s < S; ++s) {
-    acc0[s] = _mm512_setzero_ps();
-    acc1[s] = _mm512_setzero_ps();
+    acc0[s] = p0 == 0 ? _mm512_setzero_ps() : _mm512_load_ps(acc + 32 * s);
+    acc1[s] = p0 == 0 ? _mm512_setzero_ps() : _mm512_load_ps(acc + 32 * s + 16);
   }
   constexpr int kLine = 64 / sizeof(typename E::T);  // elements per cache line
-  int p = 0;
-  for (; p + 32 <= k; p += 32) {
+  int p = p0;
+  for (; p + 32 <= p1; p += 32) {
     if (ahead) {
-      for (int q = 0; q < 32; q += kLine) _mm_prefetch(reinterpret_cast<const char*>(w + ahead + p + q), _MM_HINT_T0);
+      for (int q = 0; q < 32; q += kLine) _mm_prefetch(reinterpret_cast<const char*>(ahead + (p - p0) + q), _MM_HINT_T0);
     }
     const __m512 w0 = E::load16(w + p), w1 = E::load16(w + p + 16);
     for (int s = 0; s < S; ++s) {
       acc0[s] = _mm512_fmadd_ps(w0, _mm512_loadu_ps(x[s] + p), acc0[s]);
       acc1[s] = _mm512_fmadd_ps(w1, _mm512_loadu_ps(x[s] + p + 16), acc1[s]);
     }
+  }
+  if (p1 < k) {
+    for (int s = 0; s < S; ++s) {
+      _mm512_store_ps(acc + 32 * s, acc0[s]);
+      _mm512_store_ps(acc + 32 * s + 16, acc1[s]);
+    }
+    return;
   }
   if (p + 16 <= k) {
     const __m512 w0 = E::load16(w + p);
@@ -163,15 +177,16 @@ MM_TARGET_AVX2 inline void dot_row_vectors_avx2(const typename E::T* w, const fl
   }
 }
 
-template <class E, int S>
-void dot_row_vectors(Isa isa, const typename E::T* w, const float* const* x, int k, float* out, int64_t out_stride,
-                     int64_t ahead) {
-  if (has_avx512(isa)) {
-    dot_row_vectors_avx512<E, S>(w, x, k, out, out_stride, ahead);
-  } else if (isa == Isa::avx2) {
-    dot_row_vectors_avx2<E, S>(w, x, k, out, out_stride, ahead);
+// The AVX2 and portable tiles of one row against the n_vectors x, the first reading `ahead` in the row.
+template <class E>
+void dot_row_vectors(Isa isa, const typename E::T* w, const float* const* x, int n_vectors, int k, float* out,
+                     int64_t out_stride, int64_t ahead) {
+  if (isa == Isa::avx2) {
+    detail::for_each_vector_tile<detail::kVectorTile>(n_vectors, [&]<int S>(int s0) {
+      dot_row_vectors_avx2<E, S>(w, x + s0, k, out + s0 * out_stride, out_stride, s0 == 0 ? ahead : 0);
+    });
   } else {
-    for (int s = 0; s < S; ++s) dot_rows_portable<E, 1>(w, 0, x[s], k, out + s * out_stride);
+    for (int s = 0; s < n_vectors; ++s) dot_rows_portable<E, 1>(w, 0, x[s], k, out + s * out_stride);
   }
 }
 
@@ -229,34 +244,51 @@ void dot_rows_typed(const typename E::T* w, int64_t ldw, const float* x, int k, 
   }
 }
 
+// Vectors one pass over the weight serves; a larger batch takes several passes.
+constexpr int kMaxPassVectors = 16;
+
 // The first tile of a row prefetches this far ahead in it: measured with 2 threads on a Zen 5 VM
 // (bench_kernels, three alternating runs), f32 at batch 2 1.40-1.44x batch 1 against 1.13-1.35x
 // without, f16 at batch 8 3.16-3.44x against 2.24-2.45x; q8_0 unchanged (its tiles prefetch).
 constexpr int64_t kTileAheadBytes = 2048;
+
+// The AVX-512 tiles read rows in slices of this many columns, kSliceRows rows in turn, so that
+// the vectors' slices (8 × 1 KB in f32) stay in L1 and serve eight rows: the vectors of whole
+// rows (8 × 5 KB at 1280 columns) do not fit beside the streaming weight, and were read from L2
+// for every row. The slice is also the prefetch distance. Measured on a Zen 5 VM, 2 threads,
+// bench_kernels, f32 vectors/s at batch 8 against batch 1: 4.58-5.36x with (256, 8) against
+// 3.72x unsliced, 3.57-3.84x with (512, 4) or (1024, 4), 3.85x (384, 8), 4.40-4.63x (128, 8 or
+// 16); in the decoder, batch 8 of the DeepMesh-shaped f32 model 131.9 tokens/s against 81.4.
+constexpr int kSliceColumns = 256;
+constexpr int64_t kSliceRows = 8;
 
 // Rows [0, n_rows) of w times each of the n_vectors x: out[s · out_stride + r].
 template <class E>
 void dot_rows_vectors_typed(const typename E::T* w, int64_t ldw, int k, int64_t n_rows, int n_vectors,
                             const float* const* x, float* out, int64_t out_stride) {
   const Isa isa = active_isa();
-  const int64_t ahead = kTileAheadBytes / int64_t(sizeof(typename E::T));
-  for (int64_t r = 0; r < n_rows; ++r) {
-    const typename E::T* row = w + r * ldw;
-    for (int s0 = 0; s0 < n_vectors; s0 += detail::kVectorTile) {
-      float* o = out + s0 * out_stride + r;
-      const int64_t a = s0 == 0 ? ahead : 0;  // the first tile of a row reads it from memory
-      switch (std::min(detail::kVectorTile, n_vectors - s0)) {
-        case 1: dot_row_vectors<E, 1>(isa, row, x + s0, k, o, out_stride, a); break;
-        case 2: dot_row_vectors<E, 2>(isa, row, x + s0, k, o, out_stride, a); break;
-        case 3: dot_row_vectors<E, 3>(isa, row, x + s0, k, o, out_stride, a); break;
-        default: dot_row_vectors<E, 4>(isa, row, x + s0, k, o, out_stride, a); break;
+  if (!has_avx512(isa)) {
+    const int64_t ahead = kTileAheadBytes / int64_t(sizeof(typename E::T));
+    for (int64_t r = 0; r < n_rows; ++r) dot_row_vectors<E>(isa, w + r * ldw, x, n_vectors, k, out + r, out_stride, ahead);
+    return;
+  }
+  alignas(64) float acc[kSliceRows][kMaxPassVectors * 32];  // (rows, vectors, 2, 16) accumulators between slices
+  for (int64_t r0 = 0; r0 < n_rows; r0 += kSliceRows) {
+    const int64_t rows = std::min(kSliceRows, n_rows - r0);
+    for (int p0 = 0; p0 < k; p0 += kSliceColumns) {
+      const int p1 = std::min(k, p0 + kSliceColumns);
+      for (int64_t r = r0; r < r0 + rows; ++r) {
+        const typename E::T* row = w + r * ldw;
+        // Read ahead: the row's next slice, or from the last one the first of the next rows.
+        const typename E::T* ahead = p1 < k ? row + p1 : w + (r + kSliceRows) * ldw;
+        detail::for_each_vector_tile<detail::kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
+          dot_row_vectors_avx512<E, S>(row, x + s0, p0, p1, k, acc[r - r0] + 32 * s0, out + s0 * out_stride + r,
+                                       out_stride, s0 == 0 ? ahead : nullptr);
+        });
       }
     }
   }
 }
-
-// Vectors one pass over the weight serves; a larger batch takes several passes.
-constexpr int kMaxPassVectors = 16;
 
 // The vectors of a pass as the weight's products read them (detail::PreparedActivation).
 struct PassActivations {

@@ -282,15 +282,9 @@ void dot_rows_bf16_dp_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n
   const int k = int(w.cols);
   for (int64_t r = 0; r < n_rows; ++r) {
     const auto* row = static_cast<const uint16_t*>(w.row(r0 + r));
-    for (int s0 = 0; s0 < n_vectors; s0 += kVectorTile) {
-      float* o = out + s0 * out_stride + r;
-      switch (std::min(kVectorTile, n_vectors - s0)) {
-        case 1: dot_row_bf16_dp_vectors_avx512<1>(row, xb + s0, k, o, out_stride); break;
-        case 2: dot_row_bf16_dp_vectors_avx512<2>(row, xb + s0, k, o, out_stride); break;
-        case 3: dot_row_bf16_dp_vectors_avx512<3>(row, xb + s0, k, o, out_stride); break;
-        default: dot_row_bf16_dp_vectors_avx512<4>(row, xb + s0, k, o, out_stride); break;
-      }
-    }
+    for_each_vector_tile<kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
+      dot_row_bf16_dp_vectors_avx512<S>(row, xb + s0, k, out + s0 * out_stride + r, out_stride);
+    });
   }
 }
 
@@ -355,27 +349,16 @@ void dot_rows_q8_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vect
   const Isa isa = active_isa();
   for (int64_t r = 0; r < n_rows; ++r) {
     const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
-    for (int s0 = 0; s0 < n_vectors; s0 += kVectorTile) {
-      float* o = out + s0 * out_stride + r;
-      if (isa == Isa::portable) {
-        for (int s = s0; s < std::min(n_vectors, s0 + kVectorTile); ++s) out[s * out_stride + r] = dot_q8_portable(row, x[s]);
-        continue;
-      }
-      if (isa == Isa::avx512_bf16) {
-        switch (std::min(kVectorTile, n_vectors - s0)) {
-          case 1: dot_q8_vectors_vnni<1>(row, x + s0, o, out_stride); break;
-          case 2: dot_q8_vectors_vnni<2>(row, x + s0, o, out_stride); break;
-          case 3: dot_q8_vectors_vnni<3>(row, x + s0, o, out_stride); break;
-          default: dot_q8_vectors_vnni<4>(row, x + s0, o, out_stride); break;
-        }
-        continue;
-      }
-      switch (std::min(kVectorTile, n_vectors - s0)) {
-        case 1: dot_q8_vectors_avx2<1>(row, x + s0, o, out_stride); break;
-        case 2: dot_q8_vectors_avx2<2>(row, x + s0, o, out_stride); break;
-        case 3: dot_q8_vectors_avx2<3>(row, x + s0, o, out_stride); break;
-        default: dot_q8_vectors_avx2<4>(row, x + s0, o, out_stride); break;
-      }
+    if (isa == Isa::portable) {
+      for (int s = 0; s < n_vectors; ++s) out[s * out_stride + r] = dot_q8_portable(row, x[s]);
+    } else if (isa == Isa::avx512_bf16) {
+      for_each_vector_tile<kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
+        dot_q8_vectors_vnni<S>(row, x + s0, out + s0 * out_stride + r, out_stride);
+      });
+    } else {
+      for_each_vector_tile<kVectorTile>(n_vectors, [&]<int S>(int s0) {
+        dot_q8_vectors_avx2<S>(row, x + s0, out + s0 * out_stride + r, out_stride);
+      });
     }
   }
 }

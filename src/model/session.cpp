@@ -46,14 +46,14 @@ constexpr int64_t kChunkRows = 2304;
 // Sequences longer than this would lose exactness of float(position) in RoPE.
 constexpr int64_t kMaxSequence = int64_t(1) << 24;
 
-// An uninitialised buffer: pages are touched (and become resident) only when written.
+// An uninitialised, 64-byte aligned buffer: pages are touched (and become resident) only when written.
 template <class T>
 struct BasicBuffer {
-  std::unique_ptr<T[]> data;
+  kernels::AlignedArray<T> data;
   size_t size = 0;
   void ensure(size_t n) {
     if (n > size) {
-      data.reset(new T[n]);
+      data = kernels::aligned_array<T>(n);
       size = n;
     }
   }

@@ -78,12 +78,16 @@ int main(int argc, char** argv) {
     double single = 0;
     for (int batch : {1, 2, 4, 8, 16}) {
       const size_t nb = static_cast<size_t>(batch);
-      std::vector<std::vector<float>> xb(nb, std::vector<float>(k, 1.0f)), yb(nb, std::vector<float>(n));
+      // 64-byte aligned, as the decoder's activations are.
+      std::vector<AlignedArray<float>> xb(nb), yb(nb);
       std::vector<const float*> xs;
       std::vector<float*> ys;
       for (int b = 0; b < batch; ++b) {
-        xs.push_back(xb[b].data());
-        ys.push_back(yb[b].data());
+        xb[b] = aligned_array<float>(size_t(k));
+        std::fill(xb[b].get(), xb[b].get() + k, 1.0f);
+        yb[b] = aligned_array<float>(size_t(n));
+        xs.push_back(xb[b].get());
+        ys.push_back(yb[b].get());
       }
       for (int i = 0; i < n_mats; ++i) matvec_batch(mat(i, n), batch, xs.data(), nullptr, ys.data(), threads);
       reps = 3;

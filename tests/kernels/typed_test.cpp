@@ -201,17 +201,20 @@ TEST_P(TypedTest, ResultsDoNotDependOnThreadCount) {
 // f16 keys and values give exactly what f32 keys and values holding the same values give, on the
 // single-query path and the blocked (GEMM) path, and match the reference.
 // Sequences decoded together: each vector's product equals its own matvec bit for bit, for every
-// dtype, batch size (tiles of 4 and their remainders, more than one pass of 16) and thread count,
-// rows with tails of every kind; with bias and accumulation, and for the fused SwiGLU.
+// dtype, batch size (tiles of 4 or 8 and their remainders, more than one pass of 16) and thread
+// count, rows with tails of every kind and rows read in several slices (k > 512, slices ending in
+// a 16-wide step or a masked tail; q8_0 rows are whole blocks); with bias and accumulation, and
+// for the fused SwiGLU.
 TEST_P(TypedTest, BatchedMatvecEqualsOneVectorAtATime) {
-  const int shapes[][2] = {{1, 32}, {70, 96}, {130, 1280}, {37, 320}, {200, 64}};
+  const int shapes[][2] = {{1, 32}, {70, 96}, {130, 1280}, {37, 320}, {200, 64}, {33, 1000}, {21, 1552}};
   uint64_t seed = 70;
   for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
     for (const auto& sh : shapes) {
       const int n = sh[0], k = sh[1];
+      if (dtype == DType::q8_0 && k % 32 != 0) continue;
       const Stored w = make_stored(dtype, n, k, seed++), w2 = make_stored(dtype, n, k, seed++);
       const auto bias = random_vec(size_t(n), seed++);
-      for (int batch : {1, 2, 3, 4, 5, 8, 17}) {
+      for (int batch : {1, 2, 3, 4, 5, 8, 12, 17}) {
         const size_t nb = static_cast<size_t>(batch);
         std::vector<std::vector<float>> x(nb), got(nb), want(nb);
         std::vector<const float*> xs;
