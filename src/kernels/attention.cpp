@@ -18,6 +18,7 @@ namespace {
 
 constexpr int kQueryBlock = 60;    // multiple of the GEMM MR (12 and 6)
 constexpr int kSmallQueries = 8;   // below this, the per-query path
+constexpr int kMaxSharedSequences = detail::kMaxPassVectors;  // per pass of attention_shared_kv
 enum ScratchSlotId { kSlotScores = 2 };
 
 // out (dim) = Σ_j p[j] · v(j, :), v row stride v_row, v of element type E.
@@ -56,6 +57,56 @@ MM_TARGET_AVX512 void weighted_sum_avx512(const float* p, const typename E::T* v
       acc = _mm512_fmadd_ps(_mm512_set1_ps(p[j]), detail::load_tail16<E>(vj, width, mask), acc);
     }
     _mm512_mask_storeu_ps(out + d0, mask, acc);
+  }
+}
+
+// weighted_sum_avx512 for S sequences at once over the same v: out[s] (dim) = Σ_j p[s][j] · v(j, :).
+// Each 16-value column of each sequence is the same chain of FMAs over j as there, whatever the
+// grouping of columns and sequences, so each out[s] is weighted_sum_avx512's bit for bit; v's
+// rows are read once for all S.
+template <class E, int W, int S>
+MM_TARGET_AVX512 inline void weighted_sum_cols_vectors_avx512(const float* const* p, const typename E::T* v,
+                                                              int64_t v_row, int n, int width, float* const* out) {
+  __m512 acc[S][W];
+  for (int s = 0; s < S; ++s)
+    for (int c = 0; c < W; ++c) acc[s][c] = _mm512_setzero_ps();
+  // width < 16 · W only for the last, masked column (W = 1).
+  const __mmask16 mask = static_cast<__mmask16>(width >= 16 ? 0xffffu : (1u << width) - 1u);
+  for (int j = 0; j < n; ++j, v += v_row) {
+    __m512 vj[W];
+    for (int c = 0; c < W; ++c) vj[c] = width >= 16 * W ? E::load16(v + 16 * c) : detail::load_tail16<E>(v, width, mask);
+    for (int s = 0; s < S; ++s) {
+      const __m512 pj = _mm512_set1_ps(p[s][j]);
+      for (int c = 0; c < W; ++c) acc[s][c] = _mm512_fmadd_ps(pj, vj[c], acc[s][c]);
+    }
+  }
+  for (int s = 0; s < S; ++s) {
+    for (int c = 0; c < W; ++c) {
+      if (width >= 16 * W) {
+        _mm512_storeu_ps(out[s] + 16 * c, acc[s][c]);
+      } else {
+        _mm512_mask_storeu_ps(out[s], mask, acc[s][c]);
+      }
+    }
+  }
+}
+
+template <class E>
+MM_TARGET_AVX512 void weighted_sum_vectors_avx512(int n_seq, const float* const* p, const typename E::T* v,
+                                                  int64_t v_row, int n, int dim, float* const* out) {
+  constexpr int kSeqTile = 4;  // 4 sequences × 4 columns: 16 accumulators
+  for (int s0 = 0; s0 < n_seq; s0 += kSeqTile) {
+    const int ns = std::min(kSeqTile, n_seq - s0);
+    float* o[kSeqTile];
+    int d0 = 0;
+    auto columns = [&]<int W>(int width) {
+      for (int s = 0; s < ns; ++s) o[s] = out[s0 + s] + d0;
+      detail::for_each_vector_tile<kSeqTile>(ns, [&]<int S>(int) {
+        weighted_sum_cols_vectors_avx512<E, W, S>(p + s0, v + d0, v_row, n, width, o);
+      });
+    };
+    for (; d0 + 64 <= dim; d0 += 64) columns.template operator()<4>(64);
+    for (; d0 < dim; d0 += 16) columns.template operator()<1>(std::min(16, dim - d0));
   }
 }
 
@@ -156,7 +207,58 @@ void attend_block(const AttentionArgs& a, int h, int i0, int bq, float* scores) 
   gemm_nn_serial(scores, n_vis_max, head_rows(a, a.v, a.v_row, a.v_head, h, n_vis_max), o, a.out_row, bq, false);
 }
 
+// attend_one for query 0 of every sequence, on head h: the scores of all of them by the batched
+// tiles over K, softmax each, the weighted sums over V together (AVX-512 only).
+void attend_one_shared(const AttentionArgs& a, int h, int n_seq, const float* const* q, float* const* out,
+                       float* scores) {
+  const int n = a.n_kv;
+  const float* qh[kMaxSharedSequences];
+  float* oh[kMaxSharedSequences];
+  const float* ph[kMaxSharedSequences];
+  for (int s = 0; s < n_seq; ++s) {
+    qh[s] = q[s] + h * a.q_head;
+    oh[s] = out[s] + h * a.out_head;
+    ph[s] = scores + int64_t(s) * n;
+  }
+  detail::dot_rows_vectors(head_rows(a, a.k, a.k_row, a.k_head, h, n), 0, n, n_seq, qh, scores, n);
+  for (int s = 0; s < n_seq; ++s) {
+    float* sc = scores + int64_t(s) * n;
+    for (int j = 0; j < n; ++j) sc[j] *= a.scale;
+    softmax(sc, n);
+  }
+  const Matrix v = head_rows(a, a.v, a.v_row, a.v_head, h, n);
+  if (a.kv_dtype == DType::f16) {
+    weighted_sum_vectors_avx512<detail::F16>(n_seq, ph, static_cast<const uint16_t*>(v.data), a.v_row, n, a.head_dim, oh);
+  } else {
+    weighted_sum_vectors_avx512<detail::F32>(n_seq, ph, static_cast<const float*>(v.data), a.v_row, n, a.head_dim, oh);
+  }
+}
+
 }  // namespace
+
+void attention_shared_kv(const AttentionArgs& a, int n_seq, const float* const* q, float* const* out, int n_threads) {
+  if (n_seq <= 0 || a.n_head <= 0) return;
+  if (!has_avx512(active_isa()) || a.n_kv <= 0 || a.n_q != 1) {
+    for (int s = 0; s < n_seq; ++s) {
+      AttentionArgs one = a;
+      one.q = q[s];
+      one.out = out[s];
+      attention(one, n_threads);
+    }
+    return;
+  }
+  if (int64_t(a.n_head) * n_seq * a.n_kv * a.head_dim < 64 * 1024) n_threads = 1;
+  const int nt = std::max(1, std::min(n_threads, a.n_head));
+  for (int s0 = 0; s0 < n_seq; s0 += kMaxSharedSequences) {
+    const int ns = std::min(kMaxSharedSequences, n_seq - s0);
+#pragma omp parallel num_threads(nt)
+    {
+      float* scores = detail::thread_scratch(kSlotScores, size_t(ns) * size_t(a.n_kv));
+#pragma omp for schedule(dynamic, 1)
+      for (int h = 0; h < a.n_head; ++h) attend_one_shared(a, h, ns, q + s0, out + s0, scores);
+    }
+  }
+}
 
 void attention(const AttentionArgs& a, int n_threads) {
   if (a.n_q <= 0 || a.n_head <= 0) return;

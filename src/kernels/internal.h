@@ -92,11 +92,13 @@ MM_TARGET_AVX2 inline float hsum256(__m256 v) {
 // out[r] = w(r, :) · x for r < n_rows (w row stride ldw); per-row summation order fixed.
 void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows, float* out);
 
-// An activation vector quantized for q8_0 products: block b holds d[b] · qs[32b … 32b + 31].
+// An activation vector quantized for q8_0 products: block b holds d[b] · q[32b … 32b + 31], in
+// the form the active ISA's kernels read (the other pointers are null).
 struct Q8Activation {
-  const float* d = nullptr;   // (n_blocks)
-  const int8_t* qs = nullptr; // (n_blocks · 32), 32-byte aligned
-  const float* d8 = nullptr;  // (n_blocks, 8): each d[b] eight times, for two blocks per 512-bit step
+  const float* d = nullptr;    // (n_blocks)
+  const int8_t* qs = nullptr;  // (n_blocks · 32), 32-byte aligned: q (AVX2, portable)
+  const uint8_t* qu = nullptr; // (n_blocks · 32), 32-byte aligned: q + 128 (VNNI's unsigned operand)
+  const float* d8 = nullptr;   // (n_blocks, 8): each d[b] eight times, for two blocks per 512-bit step (VNNI)
   int n_blocks = 0;
 };
 // Quantizes x (k values, k a multiple of 32) into the calling thread's scratch slot `slot`:
@@ -122,6 +124,36 @@ inline void for_each_vector_tile(int n_vectors, Fn&& fn) {
     [&]<int... I>(std::integer_sequence<int, I...>) {
       ((n == I + 1 ? (fn.template operator()<I + 1>(s0), true) : false) || ...);
     }(std::make_integer_sequence<int, Max>{});
+  }
+}
+
+// Rows [r0, r0 + n_rows) of the f32 or f16 w times each of the n_vectors x: out[s · out_stride
+// + r], each value what dot_rows gives for that row and vector (n_vectors ≤ kMaxPassVectors).
+void dot_rows_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const float* const* x, float* out,
+                      int64_t out_stride);
+
+// Vectors one pass of a batched product over the weight serves; a larger batch takes several.
+constexpr int kMaxPassVectors = 16;
+
+// The AVX-512 tiles read rows in slices, kSliceRows rows in turn, when the vectors of whole rows
+// (8 × 5 KB of f32 at 1280 columns, 8 × 10 KB of q8 at 5120) would not stay in L1 beside the
+// streaming weight (they were read from L2 for every row): then the vectors' slices stay there
+// and serve eight rows. A slice carries each (row, vector)'s accumulators to the next in acc
+// (32 floats a vector, 64-byte aligned): a register holds the same value in memory, so a row cut
+// in slices sums exactly as the whole row.
+constexpr int64_t kSliceRows = 8;
+
+// tile(r, p0, p1, acc) for the rows [0, n_rows), a block of kSliceRows at a time, each block
+// over columns [0, k) in slices of `slice`: acc is row r's, the same for all its slices.
+template <class Tile>
+inline void for_each_row_slice(int64_t n_rows, int k, int slice, Tile&& tile) {
+  alignas(64) float acc[kSliceRows][kMaxPassVectors * 32];
+  for (int64_t r0 = 0; r0 < n_rows; r0 += kSliceRows) {
+    const int64_t r1 = n_rows < r0 + kSliceRows ? n_rows : r0 + kSliceRows;
+    for (int p0 = 0; p0 < k; p0 += slice) {
+      const int p1 = k < p0 + slice ? k : p0 + slice;
+      for (int64_t r = r0; r < r1; ++r) tile(r, p0, p1, acc[r - r0]);
+    }
   }
 }
 

@@ -15,6 +15,7 @@ using detail::BF16;
 using detail::F16;
 using detail::F32;
 using detail::load_tail16;
+using detail::kMaxPassVectors;
 using detail::thread_scratch;
 
 namespace {
@@ -108,9 +109,8 @@ inline void dot_rows_portable(const typename E::T* w, int64_t ldw, const float* 
 // dot_rows_portable for that row: each result equals the single product's bit for bit.
 //
 // The AVX-512 tile runs over columns [p0, p1) of the row (p0 a multiple of 32; p1 a multiple of
-// 32, or k): a slice starting past 0 takes the accumulators from `acc` (S, 2, 16), 64-byte
-// aligned, one ending before k leaves them there, the one ending at k sums them into out. A
-// register holds the same value in memory, so a row cut in slices sums exactly as the whole row.
+// 32, or k): a slice starting past 0 takes the accumulators from `acc` (S, 2, 16), one ending
+// before k leaves them there, the one ending at k sums them into out (detail::for_each_row_slice).
 // `ahead`, when set, is prefetched along with the slice (the same offsets from it).
 template <class E, int S>
 MM_TARGET_AVX512 inline void dot_row_vectors_avx512(const typename E::T* w, const float* const* x, int p0, int p1, int k,
@@ -244,23 +244,22 @@ void dot_rows_typed(const typename E::T* w, int64_t ldw, const float* x, int k, 
   }
 }
 
-// Vectors one pass over the weight serves; a larger batch takes several passes.
-constexpr int kMaxPassVectors = 16;
 
 // The first tile of a row prefetches this far ahead in it: measured with 2 threads on a Zen 5 VM
 // (bench_kernels, three alternating runs), f32 at batch 2 1.40-1.44x batch 1 against 1.13-1.35x
 // without, f16 at batch 8 3.16-3.44x against 2.24-2.45x; q8_0 unchanged (its tiles prefetch).
 constexpr int64_t kTileAheadBytes = 2048;
 
-// The AVX-512 tiles read rows in slices of this many columns, kSliceRows rows in turn, so that
-// the vectors' slices (8 × 1 KB in f32) stay in L1 and serve eight rows: the vectors of whole
-// rows (8 × 5 KB at 1280 columns) do not fit beside the streaming weight, and were read from L2
-// for every row. The slice is also the prefetch distance. Measured on a Zen 5 VM, 2 threads,
-// bench_kernels, f32 vectors/s at batch 8 against batch 1: 4.58-5.36x with (256, 8) against
-// 3.72x unsliced, 3.57-3.84x with (512, 4) or (1024, 4), 3.85x (384, 8), 4.40-4.63x (128, 8 or
-// 16); in the decoder, batch 8 of the DeepMesh-shaped f32 model 131.9 tokens/s against 81.4.
+// Columns of a slice of the AVX-512 tiles (detail::for_each_row_slice), also their prefetch
+// distance, taken when the vectors' bytes pass the budget. Measured on a Zen 5 VM, 2 threads,
+// bench_kernels, f32 vectors/s at batch 8 against batch 1: 4.58-5.36x with 256 columns × 8 rows
+// against 3.72x unsliced, 3.57-3.84x with 512 or 1024 × 4, 3.85x with 384 × 8, 4.40-4.63x with
+// 128 × 8 or 16; in the decoder, batch 8 of the DeepMesh-shaped f32 model 131.9 tokens/s
+// against 81.4. Sliced rows were faster at every batch of two or more f32 vectors of 1280 or
+// 5120 columns (16 matrices of 6.5 M values, batch 2 / 4: 8.4-8.9 / 9.6-9.8 ms against 10.4 /
+// 11.9-12.7 ms whole).
 constexpr int kSliceColumns = 256;
-constexpr int64_t kSliceRows = 8;
+constexpr int64_t kSliceBudget = 8 * 1024;
 
 // Rows [0, n_rows) of w times each of the n_vectors x: out[s · out_stride + r].
 template <class E>
@@ -272,22 +271,18 @@ void dot_rows_vectors_typed(const typename E::T* w, int64_t ldw, int k, int64_t 
     for (int64_t r = 0; r < n_rows; ++r) dot_row_vectors<E>(isa, w + r * ldw, x, n_vectors, k, out + r, out_stride, ahead);
     return;
   }
-  alignas(64) float acc[kSliceRows][kMaxPassVectors * 32];  // (rows, vectors, 2, 16) accumulators between slices
-  for (int64_t r0 = 0; r0 < n_rows; r0 += kSliceRows) {
-    const int64_t rows = std::min(kSliceRows, n_rows - r0);
-    for (int p0 = 0; p0 < k; p0 += kSliceColumns) {
-      const int p1 = std::min(k, p0 + kSliceColumns);
-      for (int64_t r = r0; r < r0 + rows; ++r) {
-        const typename E::T* row = w + r * ldw;
-        // Read ahead: the row's next slice, or from the last one the first of the next rows.
-        const typename E::T* ahead = p1 < k ? row + p1 : w + (r + kSliceRows) * ldw;
-        detail::for_each_vector_tile<detail::kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
-          dot_row_vectors_avx512<E, S>(row, x + s0, p0, p1, k, acc[r - r0] + 32 * s0, out + s0 * out_stride + r,
-                                       out_stride, s0 == 0 ? ahead : nullptr);
-        });
-      }
-    }
-  }
+  const bool sliced = int64_t(n_vectors) * k * int64_t(sizeof(float)) > kSliceBudget;
+  detail::for_each_row_slice(n_rows, k, sliced ? kSliceColumns : k, [&](int64_t r, int p0, int p1, float* acc) {
+    const typename E::T* row = w + r * ldw;
+    // Read ahead: along the row, or the row's next slice, or from the last one the next rows.
+    const typename E::T* ahead = !sliced ? row + kTileAheadBytes / int64_t(sizeof(typename E::T))
+                                 : p1 < k ? row + p1
+                                          : row + detail::kSliceRows * ldw;
+    detail::for_each_vector_tile<detail::kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
+      dot_row_vectors_avx512<E, S>(row, x + s0, p0, p1, k, acc + 32 * s0, out + s0 * out_stride + r, out_stride,
+                                   s0 == 0 ? ahead : nullptr);
+    });
+  });
 }
 
 // The vectors of a pass as the weight's products read them (detail::PreparedActivation).
@@ -345,6 +340,18 @@ void dot_rows(const Matrix& w, int64_t r0, int64_t n_rows, const float* x, const
     case DType::q8_0:
       dot_rows_q8(w, r0, n_rows, xp.q8, out);
       return;
+  }
+}
+
+void dot_rows_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const float* const* x, float* out,
+                      int64_t out_stride) {
+  const int k = int(w.cols);
+  if (w.dtype == DType::f16) {
+    dot_rows_vectors_typed<F16>(static_cast<const uint16_t*>(w.row(r0)), w.row_stride, k, n_rows, n_vectors, x, out,
+                                out_stride);
+  } else {
+    dot_rows_vectors_typed<F32>(static_cast<const float*>(w.row(r0)), w.row_stride, k, n_rows, n_vectors, x, out,
+                                out_stride);
   }
 }
 

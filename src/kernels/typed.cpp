@@ -119,44 +119,54 @@ MM_TARGET_AVX512_BF16 inline __m512 q8_pair_scales(const BlockQ8_0* w) {
   return _mm512_cvtph_ps(d);
 }
 
-// |w| as unsigned bytes times x with w's sign, as sign_epi8 gives it (where w is 0, |w| is 0).
-MM_TARGET_AVX512_BF16 inline __m512 q8_pair_dot(__m512i w_abs, __mmask64 w_negative, const int8_t* x) {
-  const __m512i xq = _mm512_loadu_si512(x);
-  const __m512i x_signed = _mm512_mask_sub_epi8(xq, w_negative, _mm512_setzero_si512(), xq);
-  return _mm512_cvtepi32_ps(_mm512_dpbusd_epi32(_mm512_setzero_si512(), w_abs, x_signed));
+// The int32 lanes of x · w for two blocks: (x + 128) · w by vpdpbusd (x + 128 is the unsigned
+// operand, w the signed one) on top of neg_corr = −128 · Σ w, the same four-product sums as
+// maddubs + madd give, exactly (integers). neg_corr depends on the row only: a tile computes it
+// once for all its vectors.
+MM_TARGET_AVX512_BF16 inline __m512i q8_neg_corr(__m512i wq) {
+  return _mm512_sub_epi32(_mm512_setzero_si512(), _mm512_dpbusd_epi32(_mm512_setzero_si512(), _mm512_set1_epi8(char(0x80)), wq));
 }
 
 // The odd last block: dot_q8_avx2's step on acc0.
 MM_TARGET_AVX512_BF16 inline __m256 q8_last_block(const BlockQ8_0& w, const Q8Activation& x, int b, __m256 acc) {
   const __m256i wq = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(w.qs));
-  const __m256i xq = _mm256_load_si256(reinterpret_cast<const __m256i*>(x.qs + 32 * b));
-  const __m256i x_signed = _mm256_mask_sub_epi8(xq, _mm256_movepi8_mask(wq), _mm256_setzero_si256(), xq);
-  const __m256 sum = _mm256_cvtepi32_ps(_mm256_dpbusd_epi32(_mm256_setzero_si256(), _mm256_abs_epi8(wq), x_signed));
+  const __m256i xu = _mm256_load_si256(reinterpret_cast<const __m256i*>(x.qu + 32 * b));
+  const __m256i neg_corr = _mm256_sub_epi32(_mm256_setzero_si256(),
+                                            _mm256_dpbusd_epi32(_mm256_setzero_si256(), _mm256_set1_epi8(char(0x80)), wq));
+  const __m256 sum = _mm256_cvtepi32_ps(_mm256_dpbusd_epi32(neg_corr, xu, wq));
   return _mm256_fmadd_ps(_mm256_set1_ps(_cvtsh_ss(w.d) * x.d[b]), sum, acc);
 }
 
-// One row against S activations, the row's blocks read and prepared once (S = 1: one product).
+// One row against S activations, the row's blocks read and prepared once (S = 1: one product),
+// over blocks [b0, b1) (b0 even; b1 even, or the row's last): a slice starting past 0 takes the
+// accumulators from acc (S, 32 floats each), one ending before the row's end leaves them there
+// (detail::for_each_row_slice). The blocks from `ahead` on are prefetched as the slice is read.
 template <int S>
-MM_TARGET_AVX512_BF16 void dot_q8_vectors_vnni(const BlockQ8_0* w, const Q8Activation* x, float* out, int64_t out_stride) {
-  __m512 acc[S];
-  for (int s = 0; s < S; ++s) acc[s] = _mm512_setzero_ps();
+MM_TARGET_AVX512_BF16 void dot_q8_vectors_vnni(const BlockQ8_0* w, const Q8Activation* x, int b0, int b1, float* acc,
+                                               float* out, int64_t out_stride, const BlockQ8_0* ahead) {
+  __m512 sum_of[S];
+  for (int s = 0; s < S; ++s) sum_of[s] = b0 == 0 ? _mm512_setzero_ps() : _mm512_load_ps(acc + 32 * s);
   const int nb = x[0].n_blocks;
-  int b = 0;
-  for (; b + 2 <= nb; b += 2) {
-    _mm_prefetch(reinterpret_cast<const char*>(w + b + kQ8VnniPrefetchBlocks), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(w + b + 1 + kQ8VnniPrefetchBlocks), _MM_HINT_T0);
+  int b = b0;
+  for (; b + 2 <= b1; b += 2) {
+    _mm_prefetch(reinterpret_cast<const char*>(ahead + (b - b0)), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(ahead + (b - b0) + 1), _MM_HINT_T0);
     const __m512i wq = q8_pair_values(w + b);
-    const __m512i w_abs = _mm512_abs_epi8(wq);
-    const __mmask64 w_negative = _mm512_movepi8_mask(wq);
+    const __m512i neg_corr = q8_neg_corr(wq);
     const __m512 dw = q8_pair_scales(w + b);
     for (int s = 0; s < S; ++s) {
-      const __m512 sum = q8_pair_dot(w_abs, w_negative, x[s].qs + 32 * b);
-      acc[s] = _mm512_fmadd_ps(_mm512_mul_ps(dw, _mm512_loadu_ps(x[s].d8 + 8 * b)), sum, acc[s]);
+      const __m512i xu = _mm512_loadu_si512(x[s].qu + 32 * b);
+      const __m512 sum = _mm512_cvtepi32_ps(_mm512_dpbusd_epi32(neg_corr, xu, wq));
+      sum_of[s] = _mm512_fmadd_ps(_mm512_mul_ps(dw, _mm512_loadu_ps(x[s].d8 + 8 * b)), sum, sum_of[s]);
     }
   }
+  if (b1 < nb) {
+    for (int s = 0; s < S; ++s) _mm512_store_ps(acc + 32 * s, sum_of[s]);
+    return;
+  }
   for (int s = 0; s < S; ++s) {
-    __m256 acc0 = _mm512_castps512_ps256(acc[s]);
-    const __m256 acc1 = _mm512_extractf32x8_ps(acc[s], 1);
+    __m256 acc0 = _mm512_castps512_ps256(sum_of[s]);
+    const __m256 acc1 = _mm512_extractf32x8_ps(sum_of[s], 1);
     if (b < nb) acc0 = q8_last_block(w[b], x[s], b, acc0);
     out[s * out_stride] = hsum256(_mm256_add_ps(acc0, acc1));
   }
@@ -211,23 +221,37 @@ MM_TARGET_AVX512_BF16 inline void dot_rows_bf16_dp_avx512(const uint16_t* w, int
 }
 
 // One bf16 row against S vectors, the row loaded once per step: per vector the operations of
-// dot_rows_bf16_dp_avx512.
+// dot_rows_bf16_dp_avx512, over columns [p0, p1) (p0 a multiple of 64; p1 a multiple of 64, or
+// k) with the accumulators carried in acc (S, 2, 16) as dot_q8_vectors_vnni does; `ahead`, when
+// set, is prefetched as the slice is read.
 template <int S>
-MM_TARGET_AVX512_BF16 void dot_row_bf16_dp_vectors_avx512(const uint16_t* w, const uint16_t* const* xb, int k,
-                                                          float* out, int64_t out_stride) {
+MM_TARGET_AVX512_BF16 void dot_row_bf16_dp_vectors_avx512(const uint16_t* w, const uint16_t* const* xb, int p0, int p1,
+                                                          int k, float* acc, float* out, int64_t out_stride,
+                                                          const uint16_t* ahead) {
   __m512 acc0[S], acc1[S];
   for (int s = 0; s < S; ++s) {
-    acc0[s] = _mm512_setzero_ps();
-    acc1[s] = _mm512_setzero_ps();
+    acc0[s] = p0 == 0 ? _mm512_setzero_ps() : _mm512_load_ps(acc + 32 * s);
+    acc1[s] = p0 == 0 ? _mm512_setzero_ps() : _mm512_load_ps(acc + 32 * s + 16);
   }
-  int p = 0;
-  for (; p + 64 <= k; p += 64) {
+  int p = p0;
+  for (; p + 64 <= p1; p += 64) {
+    if (ahead) {
+      _mm_prefetch(reinterpret_cast<const char*>(ahead + (p - p0)), _MM_HINT_T0);
+      _mm_prefetch(reinterpret_cast<const char*>(ahead + (p - p0) + 32), _MM_HINT_T0);
+    }
     const auto w0 = (__m512bh)_mm512_loadu_si512(w + p);
     const auto w1 = (__m512bh)_mm512_loadu_si512(w + p + 32);
     for (int s = 0; s < S; ++s) {
       acc0[s] = _mm512_dpbf16_ps(acc0[s], w0, (__m512bh)_mm512_load_si512(xb[s] + p));
       acc1[s] = _mm512_dpbf16_ps(acc1[s], w1, (__m512bh)_mm512_load_si512(xb[s] + p + 32));
     }
+  }
+  if (p1 < k) {
+    for (int s = 0; s < S; ++s) {
+      _mm512_store_ps(acc + 32 * s, acc0[s]);
+      _mm512_store_ps(acc + 32 * s + 16, acc1[s]);
+    }
+    return;
   }
   if (p < k) {
     const int n = std::min(32, k - p);
@@ -277,15 +301,33 @@ void dot_rows_bf16_dp(const Matrix& w, int64_t r0, int64_t n_rows, const uint16_
   for (; r < n_rows; ++r) dot_rows_bf16_dp_avx512<1>(rows + r * ldw, ldw, xb, k, out + r);
 }
 
+// Slices of the batched bf16 and q8_0 tiles (detail::for_each_row_slice): about 1 KB of each row,
+// taken when the vectors' bytes (2 per value: bf16, or q8 + 128 and the scale spread eight times)
+// pass the budget. Measured on a Zen 5 VM, 2 threads, 16 matrices of 6.5 M values, batch 2 / 4 /
+// 8 (ms, best of 7): bf16 (·, 1280) 5.3 / 5.2 / 7.6 whole rows against 5.2-5.5 / 5.2-7.1 /
+// 8.4 sliced; bf16 (·, 5120) 6.6 / 6.4 / 11.4 whole, 4.4-4.8 / 4.8-5.3 / 6.7-7.1 sliced; q8_0
+// (·, 1280) 2.6 / 3.5 / 5.6-6.0 whole, 2.7-4.5 / 3.5-5.5 / 7.4-7.7 sliced; q8_0 (·, 5120)
+// 2.3-2.6 / 3.4-4.4 / 10.1-11.0 whole, 2.7-2.9 / 3.6-3.9 / 6.0-6.5 sliced.
+constexpr int kBf16SliceColumns = 512;
+constexpr int kQ8SliceBlocks = 32;
+constexpr int64_t kBf16SliceBudget = 16 * 1024;
+constexpr int64_t kQ8SliceBudget = 32 * 1024;
+
 void dot_rows_bf16_dp_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const uint16_t* const* xb,
                               float* out, int64_t out_stride) {
   const int k = int(w.cols);
-  for (int64_t r = 0; r < n_rows; ++r) {
-    const auto* row = static_cast<const uint16_t*>(w.row(r0 + r));
+  const int64_t ldw = w.row_stride;
+  const auto* rows = static_cast<const uint16_t*>(w.row(r0));
+  const bool sliced = int64_t(n_vectors) * k * 2 > kBf16SliceBudget;
+  for_each_row_slice(n_rows, k, sliced ? kBf16SliceColumns : k, [&](int64_t r, int p0, int p1, float* acc) {
+    const uint16_t* row = rows + r * ldw;
+    // Read ahead: 2 KB along the row, or the row's next slice, or from the last one the next rows.
+    const uint16_t* ahead = !sliced ? row + 1024 : p1 < k ? row + p1 : row + kSliceRows * ldw;
     for_each_vector_tile<kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
-      dot_row_bf16_dp_vectors_avx512<S>(row, xb + s0, k, out + s0 * out_stride + r, out_stride);
+      dot_row_bf16_dp_vectors_avx512<S>(row, xb + s0, p0, p1, k, acc + 32 * s0, out + s0 * out_stride + r, out_stride,
+                                        s0 == 0 ? ahead : nullptr);
     });
-  }
+  });
 }
 
 void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* out) {
@@ -302,17 +344,19 @@ void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* o
 }
 
 size_t q8_activation_floats(int k) {
-  // nb scales rounded up to 8 floats, so the int8 values start on a 32-byte boundary; then the
-  // int8 values (k bytes) and the scales eight times each.
+  // nb scales rounded up to 8 floats, so the 8-bit values start on a 32-byte boundary; then the
+  // values (k bytes) and, for VNNI, the scales eight times each.
   const size_t nb = size_t(k / kQ8Block);
   return ((nb + 7) & ~size_t(7)) + size_t(k) / 4 + 8 * nb;
 }
 
 Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf) {
   const int nb = k / kQ8Block;
+  const bool vnni = active_isa() == Isa::avx512_bf16;
   float* d = buf;
-  auto* qs = reinterpret_cast<int8_t*>(buf + ((size_t(nb) + 7) & ~size_t(7)));
-  float* d8 = reinterpret_cast<float*>(qs + k);
+  auto* q = reinterpret_cast<uint8_t*>(buf + ((size_t(nb) + 7) & ~size_t(7)));
+  float* d8 = reinterpret_cast<float*>(q + k);
+  const uint8_t offset = vnni ? 128 : 0;  // q + 128 wraps to the bits of the int8 q when offset is 0
   for (int b = 0; b < nb; ++b) {
     const float* xb = x + b * kQ8Block;
     float amax = 0.0f;
@@ -320,12 +364,14 @@ Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf) {
     const float db = amax / 127.0f;
     const float inv = db != 0.0f ? 1.0f / db : 0.0f;
     d[b] = db;
-    std::fill(d8 + 8 * b, d8 + 8 * b + 8, db);
+    if (vnni) std::fill(d8 + 8 * b, d8 + 8 * b + 8, db);
     for (int i = 0; i < kQ8Block; ++i) {
-      qs[b * kQ8Block + i] = static_cast<int8_t>(std::clamp(std::nearbyint(xb[i] * inv), -127.0f, 127.0f));
+      const int v = int(std::clamp(std::nearbyint(xb[i] * inv), -127.0f, 127.0f));
+      q[b * kQ8Block + i] = static_cast<uint8_t>(v + offset);
     }
   }
-  return {d, qs, d8, nb};
+  if (vnni) return {d, nullptr, q, d8, nb};
+  return {d, reinterpret_cast<const int8_t*>(q), nullptr, nullptr, nb};
 }
 
 Q8Activation quantize_q8_activation(const float* x, int k, int slot) {
@@ -337,7 +383,7 @@ void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation
   for (int64_t r = 0; r < n_rows; ++r) {
     const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
     if (isa == Isa::avx512_bf16) {
-      dot_q8_vectors_vnni<1>(row, &x, out + r, 0);
+      dot_q8_vectors_vnni<1>(row, &x, 0, x.n_blocks, nullptr, out + r, 0, row + kQ8VnniPrefetchBlocks);
     } else {
       out[r] = isa != Isa::portable ? dot_q8_avx2(row, x) : dot_q8_portable(row, x);
     }
@@ -347,14 +393,24 @@ void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation
 void dot_rows_q8_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors, const Q8Activation* x,
                          float* out, int64_t out_stride) {
   const Isa isa = active_isa();
+  const auto* rows = static_cast<const BlockQ8_0*>(w.row(r0));
+  const int64_t ldw = w.row_stride / kQ8Block;  // blocks
+  if (isa == Isa::avx512_bf16) {
+    const int nb = x[0].n_blocks;
+    const bool sliced = int64_t(n_vectors) * w.cols * 2 > kQ8SliceBudget;
+    for_each_row_slice(n_rows, nb, sliced ? kQ8SliceBlocks : nb, [&](int64_t r, int b0, int b1, float* acc) {
+      const BlockQ8_0* row = rows + r * ldw;
+      const BlockQ8_0* ahead = !sliced ? row + kQ8VnniPrefetchBlocks : b1 < nb ? row + b1 : row + kSliceRows * ldw;
+      for_each_vector_tile<kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
+        dot_q8_vectors_vnni<S>(row, x + s0, b0, b1, acc + 32 * s0, out + s0 * out_stride + r, out_stride, ahead);
+      });
+    });
+    return;
+  }
   for (int64_t r = 0; r < n_rows; ++r) {
-    const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
+    const BlockQ8_0* row = rows + r * ldw;
     if (isa == Isa::portable) {
       for (int s = 0; s < n_vectors; ++s) out[s * out_stride + r] = dot_q8_portable(row, x[s]);
-    } else if (isa == Isa::avx512_bf16) {
-      for_each_vector_tile<kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
-        dot_q8_vectors_vnni<S>(row, x + s0, out + s0 * out_stride + r, out_stride);
-      });
     } else {
       for_each_vector_tile<kVectorTile>(n_vectors, [&]<int S>(int s0) {
         dot_q8_vectors_avx2<S>(row, x + s0, out + s0 * out_stride + r, out_stride);

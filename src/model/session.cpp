@@ -208,6 +208,7 @@ struct Session::Impl {
   // by side on one thread each (every kernel gives the same result for any thread count).
   template <class Fn>
   static void for_each_sequence(std::span<Impl* const> seqs, Fn fn) {
+    if (seqs.empty()) return;
     if (seqs.size() == 1) {
       fn(*seqs[0], seqs[0]->nt);
       return;
@@ -287,7 +288,7 @@ struct Session::Impl {
   }
 
   // Cross-attention of nq queries (in qkv, row stride C) to the condition's K/V of the block.
-  void cross_attention(int l, bool post, int bi, int nq, int threads) {
+  k::AttentionArgs cross_attention_args(int l, bool post, int bi, int nq) const {
     const DecoderConfig& d = dc();
     const CondKV& ckv = post ? condition->levels[l].post[bi] : condition->levels[l].pre[bi];
     const int C = d.n_embd, H = d.n_head, D = d.head_size;
@@ -309,7 +310,32 @@ struct Session::Impl {
     ca.out = att.get();
     ca.out_row = C;
     ca.out_head = D;
-    k::attention(ca, threads);
+    return ca;
+  }
+
+  // Cross-attention of every sequence (nq > 1: one sequence). Single queries of sequences that
+  // share a condition (the candidates of a patch) read its K/V once for all of them.
+  static void cross_attention(std::span<Impl* const> seqs, int l, bool post, int bi, int nq) {
+    std::vector<Impl*> alone;
+    std::vector<const ConditionKV*> done;
+    for (Impl* s : seqs) {
+      const ConditionKV* c = s->condition.get();
+      if (std::find(done.begin(), done.end(), c) != done.end()) continue;
+      done.push_back(c);
+      std::vector<const float*> q;
+      std::vector<float*> out;
+      for (Impl* t : seqs) {
+        if (t->condition.get() != c) continue;
+        q.push_back(t->qkv.get());
+        out.push_back(t->att.get());
+      }
+      if (nq > 1 || q.size() == 1) {
+        alone.push_back(s);
+      } else {
+        k::attention_shared_kv(s->cross_attention_args(l, post, bi, nq), int(q.size()), q.data(), out.data(), s->nt);
+      }
+    }
+    for_each_sequence(alone, [&](Impl& s, int threads) { k::attention(s.cross_attention_args(l, post, bi, nq), threads); });
   }
 
   // One decoder block on the chunk x (rows, C) of level l of every sequence (rows > 1: one
@@ -344,7 +370,7 @@ struct Session::Impl {
       k::rmsnorm(x(s), w.norm_cross, s.a.get(), int(nq), C, d.norm_eps, threads);
     });
     product(seqs, w.cross_q, nullptr, a, C, qkv, C, nq);
-    for_each_sequence(seqs, [&](Impl& s, int threads) { s.cross_attention(l, post, bi, int(nq), threads); });
+    cross_attention(seqs, l, post, bi, int(nq));
     product(seqs, w.cross_out, nullptr, att, C, x, C, nq, true);
 
     // SwiGLU: x += w3 (SiLU(w1 a) ⊙ w2 a).

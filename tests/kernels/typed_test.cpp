@@ -92,13 +92,17 @@ TEST_P(TypedTest, Bf16DotProductMatchesItsDefinition) {
   }
 }
 
-// vpdpbusd sums what maddubs + madd sum: the VNNI kernels give AVX2's bits, alone and batched.
+// vpdpbusd on q + 128 sums what maddubs + madd sum: the VNNI kernels give AVX2's bits, alone and batched,
+// for every weight byte including −128.
 TEST_P(TypedTest, Q8VnniEqualsAvx2) {
   if (GetParam() != Isa::avx512_bf16) GTEST_SKIP() << "no VNNI kernels on " << isa_name(GetParam());
   uint64_t seed = 60;
-  for (const auto& sh : {std::array{1, 32}, std::array{37, 320}, std::array{64, 1280}, std::array{9, 96}}) {
+  for (const auto& sh : {std::array{1, 32}, std::array{37, 320}, std::array{64, 1280}, std::array{9, 96}, std::array{19, 1056}}) {
     const int n = sh[0], k = sh[1];
-    const Stored w = make_stored(DType::q8_0, n, k, seed++);
+    Stored w = make_stored(DType::q8_0, n, k, seed++);
+    // −128, which the quantizer never writes but a file may hold, in every block.
+    auto* blocks = reinterpret_cast<BlockQ8_0*>(w.bytes.data());
+    for (int64_t b = 0; b < n * k / kQ8Block; ++b) blocks[b].qs[b % kQ8Block] = -128;
     std::vector<std::vector<float>> x;
     std::vector<const float*> xs;
     for (int b = 0; b < 6; ++b) x.push_back(random_vec(size_t(k), seed++, 2.0f));
@@ -202,11 +206,11 @@ TEST_P(TypedTest, ResultsDoNotDependOnThreadCount) {
 // single-query path and the blocked (GEMM) path, and match the reference.
 // Sequences decoded together: each vector's product equals its own matvec bit for bit, for every
 // dtype, batch size (tiles of 4 or 8 and their remainders, more than one pass of 16) and thread
-// count, rows with tails of every kind and rows read in several slices (k > 512, slices ending in
-// a 16-wide step or a masked tail; q8_0 rows are whole blocks); with bias and accumulation, and
-// for the fused SwiGLU.
+// count, rows with tails of every kind and rows read in several slices (k > 512, the last slice
+// ending in a 16-wide step, a masked tail or, for q8_0, whose rows are whole blocks, an odd
+// block); with bias and accumulation, and for the fused SwiGLU.
 TEST_P(TypedTest, BatchedMatvecEqualsOneVectorAtATime) {
-  const int shapes[][2] = {{1, 32}, {70, 96}, {130, 1280}, {37, 320}, {200, 64}, {33, 1000}, {21, 1552}};
+  const int shapes[][2] = {{1, 32}, {70, 96}, {130, 1280}, {37, 320}, {200, 64}, {33, 1000}, {21, 1552}, {19, 1056}};
   uint64_t seed = 70;
   for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
     for (const auto& sh : shapes) {
@@ -284,6 +288,57 @@ TEST_P(TypedTest, AttentionOnHalfKvEqualsWidened) {
         attention(a, 2);
         ASSERT_EQ(half, full) << "head_dim " << head_dim << " n_q " << n_q << " causal " << causal;
         for (size_t i = 0; i < half.size(); ++i) ASSERT_NEAR(half[i], want[i], 2e-5) << i;
+      }
+    }
+  }
+}
+
+// Sequences attending to one shared K/V (a patch's candidates and their condition): each output
+// is what attention gives the sequence alone, bit for bit, for f32 and f16 K/V, head sizes with
+// and without a masked last column, one key or many, any number of sequences (tiles of 4, passes
+// of 16) and threads.
+TEST_P(TypedTest, SharedKvAttentionEqualsEachSequenceAlone) {
+  uint64_t seed = 95;
+  for (DType kv_dtype : {DType::f32, DType::f16}) {
+    for (int head_dim : {8, 60, 128}) {
+      for (int n_kv : {1, 150, 257}) {
+        const int n_head = 3, row = n_head * head_dim;
+        const Stored k = make_stored(kv_dtype, n_kv, row, seed++), v = make_stored(kv_dtype, n_kv, row, seed++);
+        AttentionArgs a;
+        a.n_q = 1;
+        a.n_kv = n_kv;
+        a.n_head = n_head;
+        a.head_dim = head_dim;
+        a.scale = 0.3f;
+        a.kv_dtype = kv_dtype;
+        a.k = k.bytes.data();
+        a.v = v.bytes.data();
+        a.q_row = a.k_row = a.v_row = a.out_row = row;
+        a.q_head = a.k_head = a.v_head = a.out_head = head_dim;
+        for (int n_seq : {1, 2, 3, 5, 9, 17}) {
+          std::vector<std::vector<float>> q, want, got;
+          std::vector<const float*> qs;
+          std::vector<float*> outs;
+          for (int s = 0; s < n_seq; ++s) {
+            q.push_back(random_vec(size_t(row), seed++, 2.0f));
+            want.emplace_back(size_t(row));
+            got.emplace_back(size_t(row), -1.0f);
+            a.q = q.back().data();
+            a.out = want.back().data();
+            attention(a, 1);
+          }
+          for (int s = 0; s < n_seq; ++s) {
+            qs.push_back(q[size_t(s)].data());
+            outs.push_back(got[size_t(s)].data());
+          }
+          for (int threads : {1, 2, 3}) {
+            attention_shared_kv(a, n_seq, qs.data(), outs.data(), threads);
+            for (int s = 0; s < n_seq; ++s)
+              ASSERT_EQ(got[size_t(s)], want[size_t(s)]) << dtype_name(kv_dtype) << " head_dim " << head_dim << " n_kv "
+                                                         << n_kv << " sequence " << s << " of " << n_seq << ", "
+                                                         << threads << " threads";
+          }
+        }
       }
     }
   }

@@ -4,6 +4,7 @@
 // joining late and leaving early.
 #include <gtest/gtest.h>
 
+#include <map>
 #include <vector>
 
 #include "../mesh/test_util.h"
@@ -27,9 +28,11 @@ Condition random_condition(int n_embd, int n_tokens, uint64_t seed) {
 }
 
 // One sequence of the test: its condition, prompt and the tokens it is fed after the prompt, and
-// the batch step at which it joins.
+// the batch step at which it joins. Sequences of one condition group share one encoded condition
+// K/V when batched (as the candidates of a patch do).
 struct Script {
   Condition condition;
+  int condition_group = 0;
   std::vector<int32_t> prompt, tokens;
   int join = 0;
 };
@@ -41,11 +44,14 @@ std::vector<Script> scripts(const ModelConfig& c, uint64_t seed) {
   const int prompt_lengths[] = {1, 3, 7, 46, 89, 2};
   const int lengths[] = {140, 60, 100, 120, 30, 75};
   const int joins[] = {0, 0, 5, 17, 40, 90};
+  // Groups 0 (three sequences) and 2 (two) share their condition; group 3 is one sequence's own.
+  const int groups[] = {0, 2, 0, 2, 0, 3};
   std::vector<Script> out;
   Rng rng(seed);
   for (int i = 0; i < 6; ++i) {
     Script s;
-    s.condition = random_condition(c.decoder.n_embd, 5 + 7 * i, seed + 100 + i);
+    s.condition_group = groups[i];
+    s.condition = random_condition(c.decoder.n_embd, 5 + 7 * groups[i], seed + 100 + groups[i]);
     s.prompt.push_back(c.vocab.bos);
     for (int p = 1; p < prompt_lengths[i]; ++p) s.prompt.push_back(int32_t(rng.below(uint64_t(c.vocab.bos))));
     for (int t = 0; t < lengths[i]; ++t) s.tokens.push_back(int32_t(rng.below(uint64_t(c.decoder.vocab_size))));
@@ -78,8 +84,15 @@ std::vector<std::vector<std::vector<float>>> batched(const Model& model, const s
   std::vector<Session> sessions;
   std::vector<std::vector<std::vector<float>>> logits(all.size());
   std::vector<size_t> fed(all.size(), 0);
+  std::map<int, std::shared_ptr<const ConditionKV>> condition_of;
   for (const Script& s : all) {
-    auto session = Session::create(model, s.condition, threads, kv);
+    std::shared_ptr<const ConditionKV>& kv_of = condition_of[s.condition_group];
+    if (!kv_of) {
+      auto encoded = encode_condition_kv(model, s.condition, threads);
+      EXPECT_TRUE(encoded.ok());
+      kv_of = *encoded;
+    }
+    auto session = Session::create(model, kv_of, threads, kv);
     EXPECT_TRUE(session.ok());
     sessions.push_back(std::move(*session));
   }

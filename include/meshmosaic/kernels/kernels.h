@@ -196,4 +196,11 @@ struct AttentionArgs {
 };
 void attention(const AttentionArgs& args, int n_threads);
 
+// One query of each of n_seq sequences attending to the same keys and values (the condition that
+// the candidates of a patch share): sequence s's query is q[s] and its output out[s], laid out by
+// head as args.q and args.out are (args.q and args.out are not read); args.n_q is 1 and the rest
+// as in `attention`. On AVX-512 each head's keys and values are read once for all the sequences;
+// every output equals what `attention` gives the sequence alone, bit for bit.
+void attention_shared_kv(const AttentionArgs& args, int n_seq, const float* const* q, float* const* out, int n_threads);
+
 }  // namespace mm::kernels
