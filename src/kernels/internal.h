@@ -135,12 +135,12 @@ void dot_rows_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vectors
 // Vectors one pass of a batched product over the weight serves; a larger batch takes several.
 constexpr int kMaxPassVectors = 16;
 
-// The AVX-512 tiles read rows in slices, kSliceRows rows in turn, when the vectors of whole rows
-// (8 × 5 KB of f32 at 1280 columns, 8 × 10 KB of q8 at 5120) would not stay in L1 beside the
-// streaming weight (they were read from L2 for every row): then the vectors' slices stay there
-// and serve eight rows. A slice carries each (row, vector)'s accumulators to the next in acc
-// (32 floats a vector, 64-byte aligned): a register holds the same value in memory, so a row cut
-// in slices sums exactly as the whole row.
+// The batched tiles (AVX-512; AVX2's f32, f16 and bf16 ones) read rows in slices, kSliceRows
+// rows in turn, when the vectors of whole rows (8 × 5 KB of f32 at 1280 columns, 8 × 10 KB of
+// q8 at 5120) would not stay in L1 beside the streaming weight (they were read from L2 for every
+// row): then the vectors' slices stay there and serve eight rows. A slice carries each (row,
+// vector)'s accumulators to the next in acc (32 floats a vector, 64-byte aligned): a register
+// holds the same value in memory, so a row cut in slices sums exactly as the whole row.
 constexpr int64_t kSliceRows = 8;
 
 // tile(r, p0, p1, acc) for the rows [0, n_rows), a block of kSliceRows at a time, each block

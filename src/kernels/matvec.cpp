@@ -108,7 +108,7 @@ inline void dot_rows_portable(const typename E::T* w, int64_t ldw, const float* 
 // them. Per vector, the operations (and their order) of dot_rows_avx512 / dot_rows_avx2 /
 // dot_rows_portable for that row: each result equals the single product's bit for bit.
 //
-// The AVX-512 tile runs over columns [p0, p1) of the row (p0 a multiple of 32; p1 a multiple of
+// A tile runs over columns [p0, p1) of the row (p0 a multiple of 32; p1 a multiple of
 // 32, or k): a slice starting past 0 takes the accumulators from `acc` (S, 2, 16), one ending
 // before k leaves them there, the one ending at k sums them into out (detail::for_each_row_slice).
 // `ahead`, when set, is prefetched along with the slice (the same offsets from it).
@@ -153,40 +153,36 @@ MM_TARGET_AVX512 inline void dot_row_vectors_avx512(const typename E::T* w, cons
   for (int s = 0; s < S; ++s) out[s * out_stride] = _mm512_reduce_add_ps(_mm512_add_ps(acc0[s], acc1[s]));
 }
 
+// The AVX2 tile, over columns [p0, p1) as the AVX-512 one (p1 a multiple of 16, or k).
 template <class E, int S>
-MM_TARGET_AVX2 inline void dot_row_vectors_avx2(const typename E::T* w, const float* const* x, int k, float* out,
-                                                int64_t out_stride, int64_t ahead) {
+MM_TARGET_AVX2 inline void dot_row_vectors_avx2(const typename E::T* w, const float* const* x, int p0, int p1, int k,
+                                                float* acc, float* out, int64_t out_stride, const typename E::T* ahead) {
   __m256 acc0[S], acc1[S];
   for (int s = 0; s < S; ++s) {
-    acc0[s] = _mm256_setzero_ps();
-    acc1[s] = _mm256_setzero_ps();
+    acc0[s] = p0 == 0 ? _mm256_setzero_ps() : _mm256_load_ps(acc + 32 * s);
+    acc1[s] = p0 == 0 ? _mm256_setzero_ps() : _mm256_load_ps(acc + 32 * s + 8);
   }
-  int p = 0;
-  for (; p + 16 <= k; p += 16) {
-    if (ahead) _mm_prefetch(reinterpret_cast<const char*>(w + ahead + p), _MM_HINT_T0);
+  int p = p0;
+  for (; p + 16 <= p1; p += 16) {
+    // 16 elements are one line of f32, half a line of f16 / bf16: one prefetch covers them.
+    if (ahead) _mm_prefetch(reinterpret_cast<const char*>(ahead + (p - p0)), _MM_HINT_T0);
     const __m256 w0 = E::load8(w + p), w1 = E::load8(w + p + 8);
     for (int s = 0; s < S; ++s) {
       acc0[s] = _mm256_fmadd_ps(w0, _mm256_loadu_ps(x[s] + p), acc0[s]);
       acc1[s] = _mm256_fmadd_ps(w1, _mm256_loadu_ps(x[s] + p + 8), acc1[s]);
     }
   }
+  if (p1 < k) {
+    for (int s = 0; s < S; ++s) {
+      _mm256_store_ps(acc + 32 * s, acc0[s]);
+      _mm256_store_ps(acc + 32 * s + 8, acc1[s]);
+    }
+    return;
+  }
   for (int s = 0; s < S; ++s) {
     float v = detail::hsum256(_mm256_add_ps(acc0[s], acc1[s]));
     for (int q = p; q < k; ++q) v = std::fma(E::scalar(w + q), x[s][q], v);
     out[s * out_stride] = v;
-  }
-}
-
-// The AVX2 and portable tiles of one row against the n_vectors x, the first reading `ahead` in the row.
-template <class E>
-void dot_row_vectors(Isa isa, const typename E::T* w, const float* const* x, int n_vectors, int k, float* out,
-                     int64_t out_stride, int64_t ahead) {
-  if (isa == Isa::avx2) {
-    detail::for_each_vector_tile<detail::kVectorTile>(n_vectors, [&]<int S>(int s0) {
-      dot_row_vectors_avx2<E, S>(w, x + s0, k, out + s0 * out_stride, out_stride, s0 == 0 ? ahead : 0);
-    });
-  } else {
-    for (int s = 0; s < n_vectors; ++s) dot_rows_portable<E, 1>(w, 0, x[s], k, out + s * out_stride);
   }
 }
 
@@ -244,13 +240,12 @@ void dot_rows_typed(const typename E::T* w, int64_t ldw, const float* x, int k, 
   }
 }
 
-
-// The first tile of a row prefetches this far ahead in it: measured with 2 threads on a Zen 5 VM
+// The first tile of a row prefetches this far ahead in it (rows read whole): measured with 2 threads on a Zen 5 VM
 // (bench_kernels, three alternating runs), f32 at batch 2 1.40-1.44x batch 1 against 1.13-1.35x
 // without, f16 at batch 8 3.16-3.44x against 2.24-2.45x; q8_0 unchanged (its tiles prefetch).
 constexpr int64_t kTileAheadBytes = 2048;
 
-// Columns of a slice of the AVX-512 tiles (detail::for_each_row_slice), also their prefetch
+// Columns of a slice of the tiles (detail::for_each_row_slice), also their prefetch
 // distance, taken when the vectors' bytes pass the budget. Measured on a Zen 5 VM, 2 threads,
 // bench_kernels, f32 vectors/s at batch 8 against batch 1: 4.58-5.36x with 256 columns × 8 rows
 // against 3.72x unsliced, 3.57-3.84x with 512 or 1024 × 4, 3.85x with 384 × 8, 4.40-4.63x with
@@ -260,28 +255,43 @@ constexpr int64_t kTileAheadBytes = 2048;
 // 11.9-12.7 ms whole).
 constexpr int kSliceColumns = 256;
 constexpr int64_t kSliceBudget = 8 * 1024;
+// AVX2's four-vector tiles, measured on the same machine with the AVX2 kernels forced (16
+// matrices of 6.5 M values, ms at batch 2 / 4 / 8 / 16): (·, 1280) 8.9-9.2 / 10.9 / 18.8-19.0 /
+// 37.7-38.8 whole rows against 10.2 / 11.8-12.1 / 18.3-18.7 / 32.1 sliced, (·, 5120) 10.4 /
+// 12.5 / 19.4-19.5 / 36.2-36.9 whole against 9.0-9.3 / 10.8-10.9 / 17.4 / 33.9-34.7 sliced:
+// slices pay once the vectors pass about 32 KB.
+constexpr int64_t kSliceBudgetAvx2 = 32 * 1024;
 
 // Rows [0, n_rows) of w times each of the n_vectors x: out[s · out_stride + r].
 template <class E>
 void dot_rows_vectors_typed(const typename E::T* w, int64_t ldw, int k, int64_t n_rows, int n_vectors,
                             const float* const* x, float* out, int64_t out_stride) {
   const Isa isa = active_isa();
-  if (!has_avx512(isa)) {
-    const int64_t ahead = kTileAheadBytes / int64_t(sizeof(typename E::T));
-    for (int64_t r = 0; r < n_rows; ++r) dot_row_vectors<E>(isa, w + r * ldw, x, n_vectors, k, out + r, out_stride, ahead);
+  if (isa == Isa::portable) {
+    for (int64_t r = 0; r < n_rows; ++r)
+      for (int s = 0; s < n_vectors; ++s) dot_rows_portable<E, 1>(w + r * ldw, 0, x[s], k, out + s * out_stride + r);
     return;
   }
-  const bool sliced = int64_t(n_vectors) * k * int64_t(sizeof(float)) > kSliceBudget;
+  const int64_t budget = has_avx512(isa) ? kSliceBudget : kSliceBudgetAvx2;
+  const bool sliced = int64_t(n_vectors) * k * int64_t(sizeof(float)) > budget;
   detail::for_each_row_slice(n_rows, k, sliced ? kSliceColumns : k, [&](int64_t r, int p0, int p1, float* acc) {
     const typename E::T* row = w + r * ldw;
     // Read ahead: along the row, or the row's next slice, or from the last one the next rows.
     const typename E::T* ahead = !sliced ? row + kTileAheadBytes / int64_t(sizeof(typename E::T))
                                  : p1 < k ? row + p1
                                           : row + detail::kSliceRows * ldw;
-    detail::for_each_vector_tile<detail::kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
-      dot_row_vectors_avx512<E, S>(row, x + s0, p0, p1, k, acc + 32 * s0, out + s0 * out_stride + r, out_stride,
+    float* o = out + r;
+    if (has_avx512(isa)) {
+      detail::for_each_vector_tile<detail::kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
+        dot_row_vectors_avx512<E, S>(row, x + s0, p0, p1, k, acc + 32 * s0, o + s0 * out_stride, out_stride,
+                                     s0 == 0 ? ahead : nullptr);
+      });
+    } else {
+      detail::for_each_vector_tile<detail::kVectorTile>(n_vectors, [&]<int S>(int s0) {
+        dot_row_vectors_avx2<E, S>(row, x + s0, p0, p1, k, acc + 32 * s0, o + s0 * out_stride, out_stride,
                                    s0 == 0 ? ahead : nullptr);
-    });
+      });
+    }
   });
 }
 

@@ -31,6 +31,21 @@ void expect_linear_close(const std::vector<float>& got, const std::vector<float>
   }
 }
 
+// Small blocks from the heap and blocks of kMappedBytes or more from mmap: 64-byte aligned,
+// writable end to end, freed by their deleter (ASan and LeakSanitizer check the heap side).
+TEST(AlignedArray, SmallAndMappedBlocksAreAlignedAndWritable) {
+  for (size_t n : {size_t(0), size_t(1), size_t(1000), kMappedBytes / sizeof(float) - 1, kMappedBytes / sizeof(float),
+                   size_t(3) * kMappedBytes / sizeof(float) + 7}) {
+    AlignedArray<float> a = aligned_array<float>(n);
+    ASSERT_EQ(reinterpret_cast<uintptr_t>(a.get()) % 64, 0u) << n;
+    for (size_t i = 0; i < n; ++i) a[i] = float(i);
+    for (size_t i = 0; i < n; i += 4099) ASSERT_EQ(a[i], float(i)) << n;
+    AlignedArray<unsigned char> b = aligned_array<unsigned char>(n);
+    ASSERT_EQ(reinterpret_cast<uintptr_t>(b.get()) % 64, 0u) << n;
+    if (n > 0) b[n - 1] = 7;
+  }
+}
+
 TEST_P(KernelTest, LinearMatchesReference) {
   const int shapes[][3] = {{1, 1, 1}, {1, 37, 300}, {2, 33, 17}, {5, 64, 64}, {13, 100, 257},
                            {12, 32, 256}, {150, 70, 513}, {37, 3100, 40}, {300, 5, 9}};

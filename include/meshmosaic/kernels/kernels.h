@@ -23,7 +23,6 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
-#include <new>
 
 #include "meshmosaic/kernels/dtype.h"
 
@@ -33,17 +32,26 @@ namespace mm::kernels {
 
 // Arrays aligned to 64 bytes (a cache line, one AVX-512 register): activations the products
 // read with aligned loads, and no load splits across two lines (on a Zen 5 VM, batched f32
-// products ran 1.3x faster on aligned vectors than on vectors 16 bytes off).
+// products ran 1.3x faster on aligned vectors than on vectors 16 bytes off). Blocks of
+// kMappedBytes or more are mapped from the OS on their own and unmapped when freed: their pages
+// become resident only when written and leave with the block. (From the allocator's heap,
+// sessions' KV caches freed and allocated anew kept their touched pages: a replay with eight
+// patches in parallel peaked at 7.4 GiB against 3.7.) Allocation failure throws std::bad_alloc.
+constexpr size_t kMappedBytes = size_t(1) << 20;
+void* aligned_allocate(size_t bytes);
+void aligned_free(void* p, size_t bytes);
 template <class T>
 struct AlignedDelete {
-  void operator()(T* p) const { ::operator delete[](p, std::align_val_t(64)); }
+  size_t bytes = 0;
+  void operator()(T* p) const { aligned_free(p, bytes); }
 };
 template <class T>
 using AlignedArray = std::unique_ptr<T[], AlignedDelete<T>>;
 // n uninitialised elements (T trivial).
 template <class T>
 AlignedArray<T> aligned_array(size_t n) {
-  return AlignedArray<T>(new (std::align_val_t(64)) T[n]);
+  const size_t bytes = n * sizeof(T);
+  return AlignedArray<T>(static_cast<T*>(aligned_allocate(bytes)), AlignedDelete<T>{bytes});
 }
 
 // Ordered: each level has every kernel of the levels below it. avx512: F, VL, DQ, BW;
