@@ -122,7 +122,7 @@ inline void for_each_vector_tile(int n_vectors, Fn&& fn) {
   for (int s0 = 0; s0 < n_vectors; s0 += Max) {
     const int n = n_vectors - s0 < Max ? n_vectors - s0 : Max;
     [&]<int... I>(std::integer_sequence<int, I...>) {
-      ((n == I + 1 ? (fn.template operator()<I + 1>(s0), true) : false) || ...);
+      (void)((n == I + 1 && (fn.template operator()<I + 1>(s0), true)) || ...);  // the one I + 1 == n
     }(std::make_integer_sequence<int, Max>{});
   }
 }
