@@ -143,6 +143,13 @@ constexpr int kMaxPassVectors = 16;
 // holds the same value in memory, so a row cut in slices sums exactly as the whole row.
 constexpr int64_t kSliceRows = 8;
 
+// What a sliced tile of row `row` (slice ending at p1 of k, rows ldw apart) reads ahead: the
+// row's next slice, or from its last one the row kSliceRows further on (the next block's).
+template <class T>
+inline const T* next_slice(const T* row, int p1, int k, int64_t ldw) {
+  return p1 < k ? row + p1 : row + kSliceRows * ldw;
+}
+
 // tile(r, p0, p1, acc) for the rows [0, n_rows), a block of kSliceRows at a time, each block
 // over columns [0, k) in slices of `slice`: acc is row r's, the same for all its slices.
 template <class Tile>

@@ -276,10 +276,8 @@ void dot_rows_vectors_typed(const typename E::T* w, int64_t ldw, int k, int64_t 
   const bool sliced = int64_t(n_vectors) * k * int64_t(sizeof(float)) > budget;
   detail::for_each_row_slice(n_rows, k, sliced ? kSliceColumns : k, [&](int64_t r, int p0, int p1, float* acc) {
     const typename E::T* row = w + r * ldw;
-    // Read ahead: along the row, or the row's next slice, or from the last one the next rows.
-    const typename E::T* ahead = !sliced ? row + kTileAheadBytes / int64_t(sizeof(typename E::T))
-                                 : p1 < k ? row + p1
-                                          : row + detail::kSliceRows * ldw;
+    const typename E::T* ahead =
+        sliced ? detail::next_slice(row, p1, k, ldw) : row + kTileAheadBytes / int64_t(sizeof(typename E::T));
     float* o = out + r;
     if (has_avx512(isa)) {
       detail::for_each_vector_tile<detail::kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {

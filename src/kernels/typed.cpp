@@ -321,8 +321,7 @@ void dot_rows_bf16_dp_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n
   const bool sliced = int64_t(n_vectors) * k * 2 > kBf16SliceBudget;
   for_each_row_slice(n_rows, k, sliced ? kBf16SliceColumns : k, [&](int64_t r, int p0, int p1, float* acc) {
     const uint16_t* row = rows + r * ldw;
-    // Read ahead: 2 KB along the row, or the row's next slice, or from the last one the next rows.
-    const uint16_t* ahead = !sliced ? row + 1024 : p1 < k ? row + p1 : row + kSliceRows * ldw;
+    const uint16_t* ahead = sliced ? next_slice(row, p1, k, ldw) : row + 1024;  // whole rows: 2 KB along
     for_each_vector_tile<kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
       dot_row_bf16_dp_vectors_avx512<S>(row, xb + s0, p0, p1, k, acc + 32 * s0, out + s0 * out_stride + r, out_stride,
                                         s0 == 0 ? ahead : nullptr);
@@ -400,7 +399,7 @@ void dot_rows_q8_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vect
     const bool sliced = int64_t(n_vectors) * w.cols * 2 > kQ8SliceBudget;
     for_each_row_slice(n_rows, nb, sliced ? kQ8SliceBlocks : nb, [&](int64_t r, int b0, int b1, float* acc) {
       const BlockQ8_0* row = rows + r * ldw;
-      const BlockQ8_0* ahead = !sliced ? row + kQ8VnniPrefetchBlocks : b1 < nb ? row + b1 : row + kSliceRows * ldw;
+      const BlockQ8_0* ahead = sliced ? next_slice(row, b1, nb, ldw) : row + kQ8VnniPrefetchBlocks;
       for_each_vector_tile<kVectorTileAvx512>(n_vectors, [&]<int S>(int s0) {
         dot_q8_vectors_vnni<S>(row, x + s0, b0, b1, acc + 32 * s0, out + s0 * out_stride + r, out_stride, ahead);
       });
