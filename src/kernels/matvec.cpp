@@ -196,10 +196,34 @@ constexpr int kShortRow = 512;
 constexpr int64_t kPrefetchBytes = 2048;  // how far ahead of the row being read
 constexpr int64_t kHalfRowPrefetchBytes = 1024;
 
-// Rows per work chunk of the matrix-vector products: 64 rows of a 1280-wide f32 weight are 320 KB,
-// long enough to amortise taking a chunk, short enough that the chunks of a (1280..5120)-row
-// matrix balance over the threads.
+// Rows per call of the row kernels in the matrix-vector products (the size of their stack
+// buffers of results).
 constexpr int64_t kMatvecChunk = 64;
+// Rows per task handed out to a thread: whole chunks, about a sixteenth of the matrix and at most
+// 512 rows. Longer runs of contiguous rows per thread keep the prefetchers streaming: measured on a
+// Zen 5 VM, 2 threads, 16 (5120, 1280) products, q8_0 2.44-2.63 ms with 64-row tasks, 2.13-2.21
+// with 256, 1.95-2.17 with 512; f32 8.56-8.70 against 8.02-8.35 ms; in the decoder, q8_0 best
+// rounds 94-104 tokens/s against 90-96. A matrix of 1280 rows still has ten tasks to balance over
+// the threads. The row kernels see the same 64-row chunks whatever the task: the bits do not change.
+constexpr int64_t kMaxTaskRows = 512;
+int64_t task_rows(int64_t n) {
+  const int64_t chunks = (n / 16 + kMatvecChunk - 1) / kMatvecChunk;
+  return std::clamp<int64_t>(chunks * kMatvecChunk, kMatvecChunk, kMaxTaskRows);
+}
+
+// chunk(r0, r1) for the chunks of rows [0, n), tasks of task_rows(n) handed out dynamically to
+// up to n_threads threads.
+template <class Chunk>
+void for_each_chunk(int64_t n, int n_threads, Chunk&& chunk) {
+  const int64_t task = task_rows(n);
+  const int64_t n_tasks = (n + task - 1) / task;
+  const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_tasks)));
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
+  for (int64_t t = 0; t < n_tasks; ++t) {
+    const int64_t end = std::min(n, (t + 1) * task);
+    for (int64_t r0 = t * task; r0 < end; r0 += kMatvecChunk) chunk(r0, std::min(end, r0 + kMatvecChunk));
+  }
+}
 // Below this size a parallel region costs more than it saves: run on the calling thread.
 constexpr int64_t kMinParallelMatvec = 16 * 1024;  // n·k
 
@@ -390,27 +414,23 @@ detail::PreparedActivation activation_for(const Matrix& w, const float* x) {
 
 }  // namespace
 
-// The matrix-vector products hand out fixed chunks of rows dynamically: which thread computes a
-// chunk changes from run to run, the arithmetic of each row does not, so results stay bitwise
+// The matrix-vector products hand out fixed tasks of rows dynamically: which thread computes a
+// task changes from run to run, the arithmetic of each row does not, so results stay bitwise
 // the same at any thread count. On a machine shared with other work a thread that is descheduled
-// mid-product no longer holds up a fixed half of the rows; the others take its chunks.
+// mid-product no longer holds up a fixed half of the rows; the others take its tasks.
 void matvec(const Matrix& w, const float* x, const float* bias, float* y, int n_threads, bool accumulate) {
   const int64_t n = w.rows;
   if (n <= 0) return;
   if (n * w.cols < kMinParallelMatvec) n_threads = 1;
   const detail::PreparedActivation xp = activation_for(w, x);
-  const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
-  const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
-#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
-  for (int64_t c = 0; c < n_chunks; ++c) {
-    const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+  for_each_chunk(n, n_threads, [&](int64_t r0, int64_t r1) {
     float buf[kMatvecChunk];  // (r1 − r0) dot products
     detail::dot_rows(w, r0, r1 - r0, x, xp, buf);
     for (int64_t r = r0; r < r1; ++r) {
       const float v = bias ? buf[r - r0] + bias[r] : buf[r - r0];
       y[r] = accumulate ? y[r] + v : v;
     }
-  }
+  });
 }
 
 void matvec_swiglu(const Matrix& w1, const Matrix& w2, const float* x, float* h, int n_threads) {
@@ -418,16 +438,12 @@ void matvec_swiglu(const Matrix& w1, const Matrix& w2, const float* x, float* h,
   if (n <= 0) return;
   if (2 * n * w1.cols < kMinParallelMatvec) n_threads = 1;
   const detail::PreparedActivation xp = activation_for(w1, x);  // w1 and w2 share the dtype
-  const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
-  const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
-#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
-  for (int64_t c = 0; c < n_chunks; ++c) {
-    const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+  for_each_chunk(n, n_threads, [&](int64_t r0, int64_t r1) {
     float g[kMatvecChunk], u[kMatvecChunk];  // (r1 − r0) gate and up values
     detail::dot_rows(w1, r0, r1 - r0, x, xp, g);
     detail::dot_rows(w2, r0, r1 - r0, x, xp, u);
     silu_mul(g, u, h + r0, r1 - r0);
-  }
+  });
 }
 
 namespace {
@@ -448,7 +464,7 @@ PassActivations activations_for(const Matrix& w, int n, const float* const* x) {
 
 }  // namespace
 
-// Chunks of rows as in matvec, every vector of the pass inside each chunk.
+// Tasks of rows as in matvec, every vector of the pass inside each chunk.
 void matvec_batch(const Matrix& w, int n_vectors, const float* const* x, const float* bias, float* const* y,
                   int n_threads, bool accumulate) {
   const int64_t n = w.rows;
@@ -457,11 +473,7 @@ void matvec_batch(const Matrix& w, int n_vectors, const float* const* x, const f
   for (int v0 = 0; v0 < n_vectors; v0 += kMaxPassVectors) {
     const int nv = std::min(kMaxPassVectors, n_vectors - v0);
     const PassActivations xp = activations_for(w, nv, x + v0);
-    const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
-    const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
-#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
-    for (int64_t c = 0; c < n_chunks; ++c) {
-      const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+    for_each_chunk(n, n_threads, [&](int64_t r0, int64_t r1) {
       float buf[kMaxPassVectors * kMatvecChunk];  // (nv, r1 − r0) dot products
       dot_rows_vectors(w, r0, r1 - r0, nv, x + v0, xp, buf, kMatvecChunk);
       for (int s = 0; s < nv; ++s) {
@@ -471,7 +483,7 @@ void matvec_batch(const Matrix& w, int n_vectors, const float* const* x, const f
           ys[r] = accumulate ? ys[r] + v : v;
         }
       }
-    }
+    });
   }
 }
 
@@ -483,16 +495,12 @@ void matvec_swiglu_batch(const Matrix& w1, const Matrix& w2, int n_vectors, cons
   for (int v0 = 0; v0 < n_vectors; v0 += kMaxPassVectors) {
     const int nv = std::min(kMaxPassVectors, n_vectors - v0);
     const PassActivations xp = activations_for(w1, nv, x + v0);  // w1 and w2 share the dtype
-    const int64_t n_chunks = (n + kMatvecChunk - 1) / kMatvecChunk;
-    const int nt = int(std::max<int64_t>(1, std::min<int64_t>(n_threads, n_chunks)));
-#pragma omp parallel for num_threads(nt) schedule(dynamic, 1) if (nt > 1)
-    for (int64_t c = 0; c < n_chunks; ++c) {
-      const int64_t r0 = c * kMatvecChunk, r1 = std::min<int64_t>(n, r0 + kMatvecChunk);
+    for_each_chunk(n, n_threads, [&](int64_t r0, int64_t r1) {
       float g[kMaxPassVectors * kMatvecChunk], u[kMaxPassVectors * kMatvecChunk];  // (nv, r1 − r0)
       dot_rows_vectors(w1, r0, r1 - r0, nv, x + v0, xp, g, kMatvecChunk);
       dot_rows_vectors(w2, r0, r1 - r0, nv, x + v0, xp, u, kMatvecChunk);
       for (int s = 0; s < nv; ++s) silu_mul(g + s * kMatvecChunk, u + s * kMatvecChunk, h[v0 + s] + r0, r1 - r0);
-    }
+    });
   }
 }
 

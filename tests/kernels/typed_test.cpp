@@ -202,15 +202,41 @@ TEST_P(TypedTest, ResultsDoNotDependOnThreadCount) {
   }
 }
 
+// Tall matrices are handed out in tasks of several 64-row chunks: each chunk's rows must be what
+// the row kernels give for that chunk alone (a view of its 64 rows), at any thread count, so the
+// size of a task never shows in the bits.
+TEST_P(TypedTest, TasksOfSeveralChunksEqualChunkByChunk) {
+  const int n = 2100, k = 96;  // tasks of 192 rows; the last chunk is partial (2100 = 32 · 64 + 52)
+  uint64_t seed = 90;
+  for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
+    const Stored w = make_stored(dtype, n, k, seed++), w2 = make_stored(dtype, n, k, seed++);
+    const auto x = random_vec(size_t(k), seed++);
+    std::vector<float> want(n), want_h(n);
+    for (int64_t r0 = 0; r0 < n; r0 += 64) {
+      const int64_t len = std::min<int64_t>(64, n - r0);
+      const Matrix piece{dtype, w.view().row(r0), len, k, k}, piece2{dtype, w2.view().row(r0), len, k, k};
+      matvec(piece, x.data(), nullptr, want.data() + r0, 1);
+      matvec_swiglu(piece, piece2, x.data(), want_h.data() + r0, 1);
+    }
+    for (int threads : {1, 2, 3}) {
+      std::vector<float> y(n), h(n);
+      matvec(w.view(), x.data(), nullptr, y.data(), threads);
+      matvec_swiglu(w.view(), w2.view(), x.data(), h.data(), threads);
+      ASSERT_EQ(y, want) << dtype_name(dtype) << ", " << threads << " threads";
+      ASSERT_EQ(h, want_h) << "SwiGLU " << dtype_name(dtype) << ", " << threads << " threads";
+    }
+  }
+}
+
 // f16 keys and values give exactly what f32 keys and values holding the same values give, on the
 // single-query path and the blocked (GEMM) path, and match the reference.
 // Sequences decoded together: each vector's product equals its own matvec bit for bit, for every
 // dtype, batch size (tiles of 4 or 8 and their remainders, more than one pass of 16) and thread
-// count, rows with tails of every kind and rows read in several slices (k > 512, the last slice
-// ending in a 16-wide step, a masked tail or, for q8_0, whose rows are whole blocks, an odd
-// block); with bias and accumulation, and for the fused SwiGLU.
+// count, a tall matrix (tasks of several chunks), rows with tails of every kind and rows read in
+// several slices (k > 512, the last slice ending in a 16-wide step, a masked tail or, for q8_0,
+// whose rows are whole blocks, an odd block); with bias and accumulation, and for the fused SwiGLU.
 TEST_P(TypedTest, BatchedMatvecEqualsOneVectorAtATime) {
-  const int shapes[][2] = {{1, 32}, {70, 96}, {130, 1280}, {37, 320}, {200, 64}, {33, 1000}, {21, 1552}, {19, 1056}};
+  const int shapes[][2] = {{1, 32}, {70, 96}, {130, 1280}, {37, 320}, {200, 64}, {33, 1000}, {21, 1552}, {19, 1056}, {1100, 64}};
   uint64_t seed = 70;
   for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
     for (const auto& sh : shapes) {
