@@ -167,6 +167,12 @@ inline int visible_keys(const AttentionArgs& a, int i) {
   return a.causal ? std::min(a.n_kv, i + (a.n_kv - a.n_q) + 1) : a.n_kv;
 }
 
+// The attention weights of n scores: softmax of the scores times the scale.
+void scaled_softmax(float* scores, int n, float scale) {
+  for (int j = 0; j < n; ++j) scores[j] *= scale;
+  softmax(scores, n);
+}
+
 void attend_one(const AttentionArgs& a, int h, int i, float* scores) {
   const int n_vis = visible_keys(a, i);
   const float* q = a.q + i * a.q_row + h * a.q_head;
@@ -176,8 +182,7 @@ void attend_one(const AttentionArgs& a, int h, int i, float* scores) {
     return;
   }
   detail::dot_rows(head_rows(a, a.k, a.k_row, a.k_head, h, n_vis), 0, n_vis, q, {}, scores);
-  for (int j = 0; j < n_vis; ++j) scores[j] *= a.scale;
-  softmax(scores, n_vis);
+  scaled_softmax(scores, n_vis, a.scale);
   const Matrix v = head_rows(a, a.v, a.v_row, a.v_head, h, n_vis);
   if (a.kv_dtype == DType::f16) {
     weighted_sum<detail::F16>(scores, static_cast<const uint16_t*>(v.data), a.v_row, n_vis, a.head_dim, o);
@@ -199,8 +204,7 @@ void attend_block(const AttentionArgs& a, int h, int i0, int bq, float* scores) 
   for (int r = 0; r < bq; ++r) {
     float* s = scores + int64_t(r) * n_vis_max;
     const int n_vis = visible_keys(a, i0 + r);
-    for (int j = 0; j < n_vis; ++j) s[j] *= a.scale;
-    if (n_vis > 0) softmax(s, n_vis);
+    if (n_vis > 0) scaled_softmax(s, n_vis, a.scale);
     for (int j = std::max(n_vis, 0); j < n_vis_max; ++j) s[j] = 0.0f;
   }
   // out (bq, d) = P (bq, n_vis_max) · V (n_vis_max, d)
@@ -221,11 +225,7 @@ void attend_one_shared(const AttentionArgs& a, int h, int n_seq, const float* co
     ph[s] = scores + int64_t(s) * n;
   }
   detail::dot_rows_vectors(head_rows(a, a.k, a.k_row, a.k_head, h, n), 0, n, n_seq, qh, scores, n);
-  for (int s = 0; s < n_seq; ++s) {
-    float* sc = scores + int64_t(s) * n;
-    for (int j = 0; j < n; ++j) sc[j] *= a.scale;
-    softmax(sc, n);
-  }
+  for (int s = 0; s < n_seq; ++s) scaled_softmax(scores + int64_t(s) * n, n, a.scale);
   const Matrix v = head_rows(a, a.v, a.v_row, a.v_head, h, n);
   if (a.kv_dtype == DType::f16) {
     weighted_sum_vectors_avx512<detail::F16>(n_seq, ph, static_cast<const uint16_t*>(v.data), a.v_row, n, a.head_dim, oh);

@@ -224,6 +224,7 @@ void for_each_chunk(int64_t n, int n_threads, Chunk&& chunk) {
     for (int64_t r0 = t * task; r0 < end; r0 += kMatvecChunk) chunk(r0, std::min(end, r0 + kMatvecChunk));
   }
 }
+
 // Below this size a parallel region costs more than it saves: run on the calling thread.
 constexpr int64_t kMinParallelMatvec = 16 * 1024;  // n·k
 
