@@ -228,8 +228,6 @@ TEST_P(TypedTest, TasksOfSeveralChunksEqualChunkByChunk) {
   }
 }
 
-// f16 keys and values give exactly what f32 keys and values holding the same values give, on the
-// single-query path and the blocked (GEMM) path, and match the reference.
 // Sequences decoded together: each vector's product equals its own matvec bit for bit, for every
 // dtype, batch size (tiles of 4 or 8 and their remainders, more than one pass of 16) and thread
 // count, a tall matrix (tasks of several chunks), rows with tails of every kind and rows read in
@@ -277,6 +275,8 @@ TEST_P(TypedTest, BatchedMatvecEqualsOneVectorAtATime) {
   }
 }
 
+// f16 keys and values give exactly what f32 keys and values holding the same values give, on the
+// single-query path and the blocked (GEMM) path, and match the reference.
 TEST_P(TypedTest, AttentionOnHalfKvEqualsWidened) {
   uint64_t seed = 90;
   for (int head_dim : {8, 60, 128}) {
