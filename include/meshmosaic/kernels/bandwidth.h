@@ -1,13 +1,15 @@
-// Memory read bandwidth and peak FMA rate. Bandwidth is measured measured the way a memory-bound kernel reads: vectorised loads, several
-// independent accumulators, all threads, a buffer far larger than the caches. The decoder's
-// roofline (bytes read per token / this bandwidth) is computed against this figure.
+// Memory read bandwidth and peak FMA rate. Bandwidth is measured the way the memory-bound kernels
+// read: vectorised loads, several independent accumulators, all threads, a buffer far larger than
+// the caches, and the best of two forms (one stream per thread; four streams per thread with a
+// software prefetch, as four matrix rows are read). The decoder's roofline (bytes read per
+// token / this bandwidth) is computed against this figure.
 #pragma once
 
 #include <cstddef>
 
 namespace mm::kernels {
 
-// Bytes per second; best of `reps` passes over a buffer of `bytes` (first touched in parallel).
+// Bytes per second; best of `reps` passes (each in both forms) over a buffer of `bytes` (first touched in parallel).
 double measure_read_bandwidth(size_t bytes, int n_threads, int reps = 5);
 
 // The same over memory that already exists (e.g. a mapped model file: no extra resident memory);
