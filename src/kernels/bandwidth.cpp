@@ -23,9 +23,10 @@ uint32_t sum_lanes(const uint32_t (&lanes)[N]) {
 }
 
 // Integer sums: any bit pattern (weights included) is read at full speed, without the slow paths
-// floating-point adds take on subnormal or non-finite values. Two forms, as the kernels read: one
-// stream with eight accumulators, and four streams side by side (as four rows of a matrix) with
-// a software prefetch 2 KiB ahead. n is a multiple of 1024.
+// floating-point adds take on subnormal or non-finite values. Three forms, none of which is always
+// the fastest on these VMs (the host's memory changes its behaviour from minute to minute): one
+// stream with eight accumulators, and four streams side by side (as four rows of a matrix), with
+// or without a software prefetch 2 KiB ahead. n is a multiple of 1024.
 MM_TARGET_AVX512 uint32_t sum_avx512(const int32_t* p, size_t n) {
   __m512i a0 = _mm512_setzero_si512(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
   for (size_t i = 0; i + 128 <= n; i += 128) {
@@ -47,6 +48,7 @@ MM_TARGET_AVX512 uint32_t sum_avx512(const int32_t* p, size_t n) {
 
 constexpr size_t kStreamPrefetch = 2048 / sizeof(int32_t);
 
+template <bool kPrefetch>
 MM_TARGET_AVX512 uint32_t sum_streams_avx512(const int32_t* p, size_t n) {
   const size_t q = n / 4;
   const int32_t* s[4] = {p, p + q, p + 2 * q, p + 3 * q};
@@ -54,8 +56,10 @@ MM_TARGET_AVX512 uint32_t sum_streams_avx512(const int32_t* p, size_t n) {
   for (__m512i& x : a) x = _mm512_setzero_si512();
   for (size_t i = 0; i < q; i += 32) {
     for (int r = 0; r < 4; ++r) {
-      _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch), _MM_HINT_T0);
-      _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch + 16), _MM_HINT_T0);
+      if constexpr (kPrefetch) {
+        _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch), _MM_HINT_T0);
+        _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch + 16), _MM_HINT_T0);
+      }
       a[2 * r] = _mm512_add_epi32(a[2 * r], _mm512_load_si512(s[r] + i));
       a[2 * r + 1] = _mm512_add_epi32(a[2 * r + 1], _mm512_load_si512(s[r] + i + 16));
     }
@@ -85,6 +89,7 @@ MM_TARGET_AVX2 uint32_t sum_avx2(const int32_t* p, size_t n) {
   return sum_lanes(lanes);
 }
 
+template <bool kPrefetch>
 MM_TARGET_AVX2 uint32_t sum_streams_avx2(const int32_t* p, size_t n) {
   const size_t q = n / 4;
   const int32_t* s[4] = {p, p + q, p + 2 * q, p + 3 * q};
@@ -92,7 +97,7 @@ MM_TARGET_AVX2 uint32_t sum_streams_avx2(const int32_t* p, size_t n) {
   for (__m256i& x : a) x = _mm256_setzero_si256();
   for (size_t i = 0; i < q; i += 16) {
     for (int r = 0; r < 4; ++r) {
-      _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch), _MM_HINT_T0);
+      if constexpr (kPrefetch) _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch), _MM_HINT_T0);
       a[2 * r] = _mm256_add_epi32(a[2 * r], _mm256_load_si256(reinterpret_cast<const __m256i*>(s[r] + i)));
       a[2 * r + 1] = _mm256_add_epi32(a[2 * r + 1], _mm256_load_si256(reinterpret_cast<const __m256i*>(s[r] + i + 8)));
     }
@@ -109,6 +114,17 @@ uint32_t sum_portable(const int32_t* p, size_t n) {
     for (int l = 0; l < 16; ++l) s[l] += static_cast<uint32_t>(p[i + l]);
   }
   return sum_lanes(s);
+}
+
+// Form 0: one stream; 1: four streams; 2: four streams with the prefetch.
+uint32_t sum_in_form(Isa isa, int form, const int32_t* p, size_t n) {
+  if (has_avx512(isa)) {
+    return form == 0 ? sum_avx512(p, n) : form == 1 ? sum_streams_avx512<false>(p, n) : sum_streams_avx512<true>(p, n);
+  }
+  if (isa == Isa::avx2) {
+    return form == 0 ? sum_avx2(p, n) : form == 1 ? sum_streams_avx2<false>(p, n) : sum_streams_avx2<true>(p, n);
+  }
+  return sum_portable(p, n);
 }
 
 }  // namespace
@@ -139,22 +155,14 @@ double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, 
   volatile int32_t sink = 0;
   double best = 0.0;
   for (int r = 0; r < reps; ++r) {
-    for (const bool streams : {false, true}) {
+    for (const int form : {0, 1, 2}) {
       const auto t0 = std::chrono::steady_clock::now();
       uint32_t total = 0;
 #pragma omp parallel num_threads(n_threads) reduction(+ : total)
       {
         int64_t b, e;
         detail::split_range(int64_t(n), omp_get_num_threads(), omp_get_thread_num(), 1024, &b, &e);
-        const int32_t* p = base + b;
-        const size_t len = size_t(e - b);
-        if (has_avx512(isa)) {
-          total += streams ? sum_streams_avx512(p, len) : sum_avx512(p, len);
-        } else if (isa == Isa::avx2) {
-          total += streams ? sum_streams_avx2(p, len) : sum_avx2(p, len);
-        } else {
-          total += sum_portable(p, len);
-        }
+        total += sum_in_form(isa, form, base + b, size_t(e - b));
       }
       const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       sink = sink + int32_t(total);

@@ -1,7 +1,7 @@
 // Memory read bandwidth and peak FMA rate. Bandwidth is measured the way the memory-bound kernels
 // read: vectorised loads, several independent accumulators, all threads, a buffer far larger than
-// the caches, and the best of two forms (one stream per thread; four streams per thread with a
-// software prefetch, as four matrix rows are read). The decoder's roofline (bytes read per
+// the caches, and the best of three forms (one stream per thread; four streams per thread, as four
+// matrix rows are read, with and without a software prefetch). The decoder's roofline (bytes read per
 // token / this bandwidth) is computed against this figure.
 #pragma once
 
@@ -9,7 +9,8 @@
 
 namespace mm::kernels {
 
-// Bytes per second; best of `reps` passes (each in both forms) over a buffer of `bytes` (first touched in parallel).
+// Bytes per second; best of `reps` passes (each in all three forms) over a buffer of `bytes`
+// (first touched in parallel).
 double measure_read_bandwidth(size_t bytes, int n_threads, int reps = 5);
 
 // The same over memory that already exists (e.g. a mapped model file: no extra resident memory);
