@@ -152,7 +152,7 @@ double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, 
   if (n == 0) return 0.0;
   const auto* base = reinterpret_cast<const int32_t*>(first);
   const Isa isa = active_isa();
-  volatile int32_t sink = 0;
+  volatile uint32_t sink = 0;  // unsigned: the sums wrap
   double best = 0.0;
   for (int r = 0; r < reps; ++r) {
     for (const int form : {0, 1, 2}) {
@@ -165,7 +165,7 @@ double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, 
         total += sum_in_form(isa, form, base + b, size_t(e - b));
       }
       const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      sink = sink + int32_t(total);
+      sink = sink + total;
       best = std::max(best, double(n) * sizeof(float) / dt);
     }
   }

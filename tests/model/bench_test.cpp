@@ -2,11 +2,13 @@
 // round against the best bandwidth of the run), with and without bandwidth passes between rounds.
 #include <gtest/gtest.h>
 
+#include <cstdint>
 #include <vector>
 
 #include "../mesh/test_util.h"
 #include "model_test_util.h"
 #include "meshmosaic/kernels/bandwidth.h"
+#include "meshmosaic/kernels/kernels.h"
 #include "meshmosaic/model/bench.h"
 #include "meshmosaic/weights/writer.h"
 
@@ -20,6 +22,18 @@ TEST(ReadBandwidth, OverExistingMemory) {
   EXPECT_GT(kernels::measure_read_bandwidth_of(reinterpret_cast<const char*>(buf.data()) + 1, 1 << 20, 1), 0.0);
   EXPECT_EQ(kernels::measure_read_bandwidth_of(buf.data(), 4095, 1), 0.0);
   EXPECT_GT(kernels::measure_read_bandwidth(size_t(1) << 20, 2, 1), 0.0);
+}
+
+// Any bit pattern is read (weights included): the sums wrap, in every form and across passes,
+// without a signed overflow (the sanitizer build fails on one). One pass sums to 2047 · 2^20, just
+// under 2^31, so two passes' sum does not fit an int32.
+TEST(ReadBandwidth, LargeSumsWrapWithoutOverflow) {
+  std::vector<int32_t> buf(1 << 20, 2047);  // 4 MiB
+  for (const kernels::Isa isa : {kernels::Isa::portable, kernels::Isa::avx2, kernels::Isa::avx512}) {
+    kernels::set_isa(isa);  // clamped to what the CPU has
+    EXPECT_GT(kernels::measure_read_bandwidth_of(buf.data(), buf.size() * sizeof(int32_t), 2, 3), 0.0);
+  }
+  kernels::set_isa(kernels::best_isa());
 }
 
 BenchOptions tiny_options(const std::string& path) {
