@@ -25,43 +25,23 @@ uint32_t sum_lanes(const uint32_t (&lanes)[N]) {
 // Integer sums: any bit pattern (weights included) is read at full speed, without the slow paths
 // floating-point adds take on subnormal or non-finite values. Three forms, none of which is always
 // the fastest on these VMs (the host's memory changes its behaviour from minute to minute): one
-// stream with eight accumulators, and four streams side by side (as four rows of a matrix), with
-// or without a software prefetch 2 KiB ahead. n is a multiple of 1024.
-MM_TARGET_AVX512 uint32_t sum_avx512(const int32_t* p, size_t n) {
-  __m512i a0 = _mm512_setzero_si512(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
-  for (size_t i = 0; i + 128 <= n; i += 128) {
-    a0 = _mm512_add_epi32(a0, _mm512_load_si512(p + i));
-    a1 = _mm512_add_epi32(a1, _mm512_load_si512(p + i + 16));
-    a2 = _mm512_add_epi32(a2, _mm512_load_si512(p + i + 32));
-    a3 = _mm512_add_epi32(a3, _mm512_load_si512(p + i + 48));
-    a4 = _mm512_add_epi32(a4, _mm512_load_si512(p + i + 64));
-    a5 = _mm512_add_epi32(a5, _mm512_load_si512(p + i + 80));
-    a6 = _mm512_add_epi32(a6, _mm512_load_si512(p + i + 96));
-    a7 = _mm512_add_epi32(a7, _mm512_load_si512(p + i + 112));
-  }
-  a0 = _mm512_add_epi32(_mm512_add_epi32(_mm512_add_epi32(a0, a1), _mm512_add_epi32(a2, a3)),
-                        _mm512_add_epi32(_mm512_add_epi32(a4, a5), _mm512_add_epi32(a6, a7)));
-  alignas(64) uint32_t lanes[16];
-  _mm512_store_si512(lanes, a0);
-  return sum_lanes(lanes);
-}
-
+// stream with eight accumulators, and four streams side by side (as four rows of a matrix, two
+// accumulators each), with or without a software prefetch 2 KiB ahead. n is a multiple of 1024.
 constexpr size_t kStreamPrefetch = 2048 / sizeof(int32_t);
 
-template <bool kPrefetch>
-MM_TARGET_AVX512 uint32_t sum_streams_avx512(const int32_t* p, size_t n) {
-  const size_t q = n / 4;
-  const int32_t* s[4] = {p, p + q, p + 2 * q, p + 3 * q};
+template <int kStreams, bool kPrefetch>
+MM_TARGET_AVX512 uint32_t sum_avx512(const int32_t* p, size_t n) {
+  constexpr int kPer = 8 / kStreams;  // accumulators per stream, 16 ints each
+  const size_t q = n / kStreams;
   __m512i a[8];
   for (__m512i& x : a) x = _mm512_setzero_si512();
-  for (size_t i = 0; i < q; i += 32) {
-    for (int r = 0; r < 4; ++r) {
-      if constexpr (kPrefetch) {
-        _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch), _MM_HINT_T0);
-        _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch + 16), _MM_HINT_T0);
+  for (size_t i = 0; i < q; i += 16 * kPer) {
+    for (int r = 0; r < kStreams; ++r) {
+      const int32_t* s = p + r * q + i;
+      for (int c = 0; c < kPer; ++c) {
+        if constexpr (kPrefetch) _mm_prefetch(reinterpret_cast<const char*>(s + kStreamPrefetch + 16 * c), _MM_HINT_T0);
+        a[r * kPer + c] = _mm512_add_epi32(a[r * kPer + c], _mm512_load_si512(s + 16 * c));
       }
-      a[2 * r] = _mm512_add_epi32(a[2 * r], _mm512_load_si512(s[r] + i));
-      a[2 * r + 1] = _mm512_add_epi32(a[2 * r + 1], _mm512_load_si512(s[r] + i + 16));
     }
   }
   for (int r = 1; r < 8; ++r) a[0] = _mm512_add_epi32(a[0], a[r]);
@@ -70,36 +50,22 @@ MM_TARGET_AVX512 uint32_t sum_streams_avx512(const int32_t* p, size_t n) {
   return sum_lanes(lanes);
 }
 
+template <int kStreams, bool kPrefetch>
 MM_TARGET_AVX2 uint32_t sum_avx2(const int32_t* p, size_t n) {
-  __m256i a0 = _mm256_setzero_si256(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
-  for (size_t i = 0; i + 64 <= n; i += 64) {
-    a0 = _mm256_add_epi32(a0, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i)));
-    a1 = _mm256_add_epi32(a1, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 8)));
-    a2 = _mm256_add_epi32(a2, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 16)));
-    a3 = _mm256_add_epi32(a3, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 24)));
-    a4 = _mm256_add_epi32(a4, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 32)));
-    a5 = _mm256_add_epi32(a5, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 40)));
-    a6 = _mm256_add_epi32(a6, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 48)));
-    a7 = _mm256_add_epi32(a7, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + i + 56)));
-  }
-  a0 = _mm256_add_epi32(_mm256_add_epi32(_mm256_add_epi32(a0, a1), _mm256_add_epi32(a2, a3)),
-                        _mm256_add_epi32(_mm256_add_epi32(a4, a5), _mm256_add_epi32(a6, a7)));
-  alignas(32) uint32_t lanes[8];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), a0);
-  return sum_lanes(lanes);
-}
-
-template <bool kPrefetch>
-MM_TARGET_AVX2 uint32_t sum_streams_avx2(const int32_t* p, size_t n) {
-  const size_t q = n / 4;
-  const int32_t* s[4] = {p, p + q, p + 2 * q, p + 3 * q};
+  constexpr int kPer = 8 / kStreams;  // accumulators per stream, 8 ints each
+  const size_t q = n / kStreams;
   __m256i a[8];
   for (__m256i& x : a) x = _mm256_setzero_si256();
-  for (size_t i = 0; i < q; i += 16) {
-    for (int r = 0; r < 4; ++r) {
-      if constexpr (kPrefetch) _mm_prefetch(reinterpret_cast<const char*>(s[r] + i + kStreamPrefetch), _MM_HINT_T0);
-      a[2 * r] = _mm256_add_epi32(a[2 * r], _mm256_load_si256(reinterpret_cast<const __m256i*>(s[r] + i)));
-      a[2 * r + 1] = _mm256_add_epi32(a[2 * r + 1], _mm256_load_si256(reinterpret_cast<const __m256i*>(s[r] + i + 8)));
+  for (size_t i = 0; i < q; i += 8 * kPer) {
+    for (int r = 0; r < kStreams; ++r) {
+      const int32_t* s = p + r * q + i;
+      for (int c = 0; c < kPer; ++c) {
+        // One prefetch per 64-byte line: every other 32-byte load.
+        if constexpr (kPrefetch) {
+          if (c % 2 == 0) _mm_prefetch(reinterpret_cast<const char*>(s + kStreamPrefetch + 8 * c), _MM_HINT_T0);
+        }
+        a[r * kPer + c] = _mm256_add_epi32(a[r * kPer + c], _mm256_load_si256(reinterpret_cast<const __m256i*>(s + 8 * c)));
+      }
     }
   }
   for (int r = 1; r < 8; ++r) a[0] = _mm256_add_epi32(a[0], a[r]);
@@ -119,10 +85,10 @@ uint32_t sum_portable(const int32_t* p, size_t n) {
 // Form 0: one stream; 1: four streams; 2: four streams with the prefetch.
 uint32_t sum_in_form(Isa isa, int form, const int32_t* p, size_t n) {
   if (has_avx512(isa)) {
-    return form == 0 ? sum_avx512(p, n) : form == 1 ? sum_streams_avx512<false>(p, n) : sum_streams_avx512<true>(p, n);
+    return form == 0 ? sum_avx512<1, false>(p, n) : form == 1 ? sum_avx512<4, false>(p, n) : sum_avx512<4, true>(p, n);
   }
   if (isa == Isa::avx2) {
-    return form == 0 ? sum_avx2(p, n) : form == 1 ? sum_streams_avx2<false>(p, n) : sum_streams_avx2<true>(p, n);
+    return form == 0 ? sum_avx2<1, false>(p, n) : form == 1 ? sum_avx2<4, false>(p, n) : sum_avx2<4, true>(p, n);
   }
   return sum_portable(p, n);
 }
