@@ -57,7 +57,7 @@ int main(int argc, char** argv) {
                           ->needs(quality);
   app.add_option("--seed", q.seed, "with --quality: seed of the points and random tokens (default 0)")->needs(quality);
   std::string kv_type = "f32";
-  app.add_option("--kv-type", kv_type, "KV cache dtype: f32 (default) | f16 (with --quality: of --model)");
+  app.add_option("--kv-type", kv_type, "KV cache dtype: f32 (default) | f16 | q8_0 (with --quality: of --model)");
   CLI::Option* batch = app.add_option("--batch", o.batch_sizes,
                                       "also time decoding with this many sequences stepped together, e.g. 1,2,4,8 "
                                       "(1 to 64; aggregate and per-sequence tokens/s, bytes read per token, "

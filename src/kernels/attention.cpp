@@ -19,7 +19,7 @@ namespace {
 constexpr int kQueryBlock = 60;    // multiple of the GEMM MR (12 and 6)
 constexpr int kSmallQueries = 8;   // below this, the per-query path
 constexpr int kMaxSharedSequences = detail::kMaxPassVectors;  // per pass of attention_shared_kv
-enum ScratchSlotId { kSlotScores = 2 };
+enum ScratchSlotId { kSlotScores = 2, kSlotQuery = 4 };
 
 // out (dim) = Σ_j p[j] · v(j, :), v row stride v_row, v of element type E.
 // 128 dims (8 zmm accumulators) per pass over the rows of v: for DeepMesh's head size the values
@@ -158,6 +158,82 @@ void weighted_sum(const float* p, const typename E::T* v, int64_t v_row, int n, 
   weighted_sum_portable<E>(p, v, v_row, n, dim, out);
 }
 
+// weighted_sum over q8_0 rows of v (v_row elements apart, dim a multiple of 32). Each value is
+// widened exactly (an f16 scale times an int8 fits f32's mantissa), then the chain of FMAs per
+// output is weighted_sum's over f32 rows holding those values: the same bits on every ISA.
+MM_TARGET_AVX512 inline __m512 widen16_q8_avx512(const int8_t* q, __m512 d) {
+  return _mm512_mul_ps(d, _mm512_cvtepi32_ps(_mm512_cvtepi8_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(q)))));
+}
+
+// W blocks (32 · W dims) per pass over the rows.
+template <int W>
+MM_TARGET_AVX512 inline void weighted_sum_q8_blocks_avx512(const float* p, const BlockQ8_0* v, int64_t v_row_blocks,
+                                                           int n, float* out) {
+  __m512 acc[2 * W];
+  for (int c = 0; c < 2 * W; ++c) acc[c] = _mm512_setzero_ps();
+  const int64_t ahead = std::max<int64_t>(1, 2048 / (W * kQ8BlockBytes)) * v_row_blocks;
+  for (int j = 0; j < n; ++j, v += v_row_blocks) {
+    const __m512 pj = _mm512_set1_ps(p[j]);
+    for (int c = 0; c < W * kQ8BlockBytes; c += 64) _mm_prefetch(reinterpret_cast<const char*>(v + ahead) + c, _MM_HINT_T0);
+    for (int b = 0; b < W; ++b) {
+      const __m512 d = _mm512_cvtph_ps(_mm256_set1_epi16(static_cast<short>(v[b].d)));
+      acc[2 * b] = _mm512_fmadd_ps(pj, widen16_q8_avx512(v[b].qs, d), acc[2 * b]);
+      acc[2 * b + 1] = _mm512_fmadd_ps(pj, widen16_q8_avx512(v[b].qs + 16, d), acc[2 * b + 1]);
+    }
+  }
+  for (int c = 0; c < 2 * W; ++c) _mm512_storeu_ps(out + 16 * c, acc[c]);
+}
+
+MM_TARGET_AVX512 void weighted_sum_q8_avx512(const float* p, const BlockQ8_0* v, int64_t v_row, int n, int dim,
+                                             float* out) {
+  int b = 0;
+  const int nb = dim / kQ8Block;
+  for (; b + 4 <= nb; b += 4) weighted_sum_q8_blocks_avx512<4>(p, v + b, v_row / kQ8Block, n, out + kQ8Block * b);
+  for (; b < nb; ++b) weighted_sum_q8_blocks_avx512<1>(p, v + b, v_row / kQ8Block, n, out + kQ8Block * b);
+}
+
+MM_TARGET_AVX2 void weighted_sum_q8_avx2(const float* p, const BlockQ8_0* v, int64_t v_row, int n, int dim,
+                                         float* out) {
+  const int64_t v_row_blocks = v_row / kQ8Block;
+  for (int b = 0; b < dim / kQ8Block; ++b) {
+    __m256 acc[4];
+    for (int c = 0; c < 4; ++c) acc[c] = _mm256_setzero_ps();
+    const BlockQ8_0* vj = v + b;
+    for (int j = 0; j < n; ++j, vj += v_row_blocks) {
+      const __m256 pj = _mm256_set1_ps(p[j]);
+      const __m256 d = _mm256_set1_ps(_cvtsh_ss(vj->d));
+      for (int c = 0; c < 4; ++c) {
+        const __m128i q = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(vj->qs + 8 * c));
+        acc[c] = _mm256_fmadd_ps(pj, _mm256_mul_ps(d, _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(q))), acc[c]);
+      }
+    }
+    for (int c = 0; c < 4; ++c) _mm256_storeu_ps(out + kQ8Block * b + 8 * c, acc[c]);
+  }
+}
+
+void weighted_sum_q8_portable(const float* p, const BlockQ8_0* v, int64_t v_row, int n, int dim, float* out) {
+  for (int d = 0; d < dim; ++d) out[d] = 0.0f;
+  for (int j = 0; j < n; ++j) {
+    const BlockQ8_0* vj = v + j * (v_row / kQ8Block);
+    for (int b = 0; b < dim / kQ8Block; ++b) {
+      const float d = f16_to_f32(vj[b].d);
+      for (int i = 0; i < kQ8Block; ++i) {
+        out[kQ8Block * b + i] = std::fma(p[j], d * float(vj[b].qs[i]), out[kQ8Block * b + i]);
+      }
+    }
+  }
+}
+
+void weighted_sum_q8(const float* p, const BlockQ8_0* v, int64_t v_row, int n, int dim, float* out) {
+  switch (active_isa()) {
+    case Isa::avx512_bf16:
+    case Isa::avx512: weighted_sum_q8_avx512(p, v, v_row, n, dim, out); return;
+    case Isa::avx2: weighted_sum_q8_avx2(p, v, v_row, n, dim, out); return;
+    case Isa::portable: break;
+  }
+  weighted_sum_q8_portable(p, v, v_row, n, dim, out);
+}
+
 // Head h's keys or values as a matrix of n rows.
 Matrix head_rows(const AttentionArgs& a, const void* base, int64_t row, int64_t head, int h, int64_t n) {
   return {a.kv_dtype, static_cast<const char*>(base) + dtype_row_bytes(a.kv_dtype, h * head), n, a.head_dim, row};
@@ -181,10 +257,18 @@ void attend_one(const AttentionArgs& a, int h, int i, float* scores) {
     std::memset(o, 0, sizeof(float) * a.head_dim);
     return;
   }
-  detail::dot_rows(head_rows(a, a.k, a.k_row, a.k_head, h, n_vis), 0, n_vis, q, {}, scores);
+  // q8_0 keys: integer dot products against the query quantized per block, as q8_0 weights do.
+  detail::PreparedActivation xp;
+  if (a.kv_dtype == DType::q8_0) {
+    xp.q8 = detail::quantize_q8_activation_into(
+        q, a.head_dim, detail::thread_scratch(kSlotQuery, detail::q8_activation_floats(a.head_dim)));
+  }
+  detail::dot_rows(head_rows(a, a.k, a.k_row, a.k_head, h, n_vis), 0, n_vis, q, xp, scores);
   scaled_softmax(scores, n_vis, a.scale);
   const Matrix v = head_rows(a, a.v, a.v_row, a.v_head, h, n_vis);
-  if (a.kv_dtype == DType::f16) {
+  if (a.kv_dtype == DType::q8_0) {
+    weighted_sum_q8(scores, static_cast<const BlockQ8_0*>(v.data), a.v_row, n_vis, a.head_dim, o);
+  } else if (a.kv_dtype == DType::f16) {
     weighted_sum<detail::F16>(scores, static_cast<const uint16_t*>(v.data), a.v_row, n_vis, a.head_dim, o);
   } else {
     weighted_sum<detail::F32>(scores, static_cast<const float*>(v.data), a.v_row, n_vis, a.head_dim, o);
@@ -238,7 +322,7 @@ void attend_one_shared(const AttentionArgs& a, int h, int n_seq, const float* co
 
 void attention_shared_kv(const AttentionArgs& a, int n_seq, const float* const* q, float* const* out, int n_threads) {
   if (n_seq <= 0 || a.n_head <= 0) return;
-  if (!has_avx512(active_isa()) || a.n_kv <= 0 || a.n_q != 1) {
+  if (!has_avx512(active_isa()) || a.n_kv <= 0 || a.n_q != 1 || a.kv_dtype == DType::q8_0) {
     for (int s = 0; s < n_seq; ++s) {
       AttentionArgs one = a;
       one.q = q[s];

@@ -71,16 +71,21 @@ void pack_b_nt(const Matrix& b, int64_t j0, int64_t p0, int nc, int kc, int nr, 
 }
 
 // Rows [p0, p0 + kc) of b (k, n), columns [j0, j0 + nc) → bp (ceil(nc/nr), kc, nr): panel
-// element (p, c) = b(p0 + p, j0 + c). f32, f16 or bf16 (value matrices; q8_0 cannot start a
-// row at any column).
+// element (p, c) = b(p0 + p, j0 + c), converted to f32 on the way.
 void pack_b_nn(const Matrix& b, int64_t p0, int64_t j0, int nc, int kc, int nr, float* bp) {
   const float* f32 = b.f32();
+  alignas(64) float blocks[64];  // a q8_0 panel row may start and end inside a block: the blocks it touches
   for (int jb = 0; jb < nc; jb += nr) {
     const int cols = std::min(nr, nc - jb);
     for (int p = 0; p < kc; ++p) {
       float* dst = bp + p * nr;
       if (f32) {
         std::memcpy(dst, f32 + (p0 + p) * b.row_stride + j0 + jb, sizeof(float) * cols);
+      } else if (b.dtype == DType::q8_0) {
+        const int64_t first = (j0 + jb) / kQ8Block * kQ8Block;
+        const int64_t end = (j0 + jb + cols + kQ8Block - 1) / kQ8Block * kQ8Block;
+        detail::row_to_f32(b.dtype, b.row(p0 + p), first, end - first, blocks);
+        std::memcpy(dst, blocks + (j0 + jb - first), sizeof(float) * cols);
       } else {
         detail::row_to_f32(b.dtype, b.row(p0 + p), j0 + jb, cols, dst);
       }

@@ -86,9 +86,13 @@ void rope_apply(float* x, int dim, const float* cos_t, const float* sin_t) {
 
 namespace {
 
-// Element i of a key or value buffer (f32 or f16).
+// Element i of a key or value buffer (f32, f16 or q8_0).
 double kv_at(const AttentionArgs& a, const void* base, int64_t i) {
   if (a.kv_dtype == DType::f16) return f16_to_f32(static_cast<const uint16_t*>(base)[i]);
+  if (a.kv_dtype == DType::q8_0) {
+    const BlockQ8_0& b = static_cast<const BlockQ8_0*>(base)[i / kQ8Block];
+    return double(f16_to_f32(b.d)) * b.qs[i % kQ8Block];
+  }
   return static_cast<const float*>(base)[i];
 }
 

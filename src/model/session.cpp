@@ -28,8 +28,8 @@ namespace k = kernels;
 
 Result<DType> parse_kv_dtype(std::string_view name, std::string_view option) {
   const std::optional<DType> d = parse_dtype(name);
-  if (d == DType::f32 || d == DType::f16) return *d;
-  return usage_error(std::string(option) + ": unknown KV cache dtype '" + std::string(name) + "' (f32, f16)");
+  if (d == DType::f32 || d == DType::f16 || d == DType::q8_0) return *d;
+  return usage_error(std::string(option) + ": unknown KV cache dtype '" + std::string(name) + "' (f32, f16, q8_0)");
 }
 
 int64_t window_start(const DecoderConfig& d, int64_t p) {
@@ -587,6 +587,18 @@ Result<std::shared_ptr<const ConditionKV>> encode_condition_kv(const Model& mode
   return std::shared_ptr<const ConditionKV>(std::move(kv_of));
 }
 
+Status check_kv_dtype(const Model& model, DType kv_dtype) {
+  if (kv_dtype != DType::f32 && kv_dtype != DType::f16 && kv_dtype != DType::q8_0) {
+    return usage_error(std::string("KV cache dtype ") + dtype_name(kv_dtype) + ": only f32, f16 and q8_0 are supported");
+  }
+  const int head_size = model.config().decoder.head_size;
+  if (kv_dtype == DType::q8_0 && head_size % kQ8Block != 0) {
+    return usage_error("a q8_0 KV cache needs a head size that is a multiple of " + std::to_string(kQ8Block) +
+                       "; this model's is " + std::to_string(head_size));
+  }
+  return {};
+}
+
 Result<Session> Session::create(const Model& model, const Condition& condition, int n_threads, DType kv_dtype) {
   MM_ASSIGN_OR_RETURN(std::shared_ptr<const ConditionKV> kv, encode_condition_kv(model, condition, n_threads));
   return create(model, std::move(kv), n_threads, kv_dtype);
@@ -594,9 +606,7 @@ Result<Session> Session::create(const Model& model, const Condition& condition, 
 
 Result<Session> Session::create(const Model& model, std::shared_ptr<const ConditionKV> condition, int n_threads,
                                 DType kv_dtype) {
-  if (kv_dtype != DType::f32 && kv_dtype != DType::f16) {
-    return usage_error(std::string("KV cache dtype ") + dtype_name(kv_dtype) + ": only f32 and f16 are supported");
-  }
+  MM_RETURN_IF_ERROR(check_kv_dtype(model, kv_dtype));
   if (!condition || condition->model != &model) return internal_error("Session::create: a condition of another model");
   const ModelConfig& config = model.config();
   const DecoderConfig& d = config.decoder;

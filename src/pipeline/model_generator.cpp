@@ -53,8 +53,11 @@ class ModelGenerator final : public PatchGenerator {
 
 }  // namespace
 
-Result<LoadedModel> load_pipeline_model(const std::string& model_path) {
+Result<LoadedModel> load_pipeline_model(const std::string& model_path, DType kv_dtype) {
   MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_model(model_path));
+  if (const Status kv = check_kv_dtype(loaded.model, kv_dtype); !kv.ok()) {
+    return Status(kv.code(), model_path + ": " + kv.message());
+  }
   const EncoderConfig& encoder = loaded.model.config().encoder;
   if (3 + encoder.point_feats != kPointColumns) {
     return model_error(model_path + ": encoder.point_feats is " + std::to_string(encoder.point_feats) +
@@ -75,7 +78,7 @@ std::string model_description(const std::string& model_path, const ModelConfig& 
 
 GeneratorFactory model_generator_factory() {
   return [](const std::string& model_path, const EngineOptions& engine) -> Result<std::unique_ptr<PatchGenerator>> {
-    MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_pipeline_model(model_path));
+    MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_pipeline_model(model_path, engine.kv_dtype));
     const int n_threads = engine.threads > 0 ? engine.threads : omp_get_max_threads();
     return std::unique_ptr<PatchGenerator>(new ModelGenerator(model_path, std::move(loaded), n_threads, engine.kv_dtype));
   };

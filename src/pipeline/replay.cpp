@@ -134,7 +134,7 @@ std::string mib(double bytes) {
 GeneratorFactory replay_generator_factory(std::shared_ptr<ReplayLog> log) {
   return [log](const std::string& model_path, const EngineOptions& engine) -> Result<std::unique_ptr<PatchGenerator>> {
     const auto start = Clock::now();
-    MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_pipeline_model(model_path));
+    MM_ASSIGN_OR_RETURN(LoadedModel loaded, load_pipeline_model(model_path, engine.kv_dtype));
     log->model_load_seconds = seconds_since(start);
     const ModelConfig& config = loaded.model.config();
     log->parameters = parameter_count(config);

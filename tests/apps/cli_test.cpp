@@ -701,10 +701,16 @@ TEST(MeshmosaicCli, KvCacheType) {
   const std::string model = make_tiny_model(dir), out = dir.file("boat.obj");
   ASSERT_FALSE(model.empty());
   const std::string boat = testing_util::data_path("boat.obj");
-  const RunResult bad = run("meshmosaic --model " + model + " --kv-type q8_0 " + boat + " " + out, dir);
+  const RunResult bad = run("meshmosaic --model " + model + " --kv-type bf16 " + boat + " " + out, dir);
   EXPECT_EQ(bad.exit_code, 1) << bad.err;
   EXPECT_EQ(count_lines(bad.err), 1u) << bad.err;
   EXPECT_NE(bad.err.find("--kv-type"), std::string::npos) << bad.err;
+  EXPECT_FALSE(std::filesystem::exists(out));
+  // The tiny model's heads (8 values) cannot be q8_0 blocks: said before any work, naming the model.
+  const RunResult narrow = run("meshmosaic --model " + model + " --kv-type q8_0 " + boat + " " + out, dir);
+  EXPECT_EQ(narrow.exit_code, 1) << narrow.err;
+  EXPECT_EQ(count_lines(narrow.err), 1u) << narrow.err;
+  EXPECT_NE(narrow.err.find(model + ": a q8_0 KV cache needs a head size"), std::string::npos) << narrow.err;
   EXPECT_FALSE(std::filesystem::exists(out));
   const RunResult ok = run("meshmosaic --model " + model + " --kv-type f16 --quiet --max-patch-tokens 200 " + boat + " " + out, dir);
   EXPECT_EQ(ok.exit_code, 0) << ok.err;

@@ -2,6 +2,7 @@
 // STREAM-like read bandwidth, and the batched matrix-vector products' aggregate rate. Usage: bench_kernels [threads] [isa: as isa_name gives]
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -102,6 +103,48 @@ int main(int argc, char** argv) {
       line += buf;
     }
     std::printf("%s\n", line.c_str());
+  }
+  // Single-query attention over the KV cache dtypes at DeepMesh's head shape (10 heads of 128),
+  // 2000 keys, 16 layers of caches (far beyond the caches): one decoding step's self-attention.
+  for (DType dtype : {DType::f32, DType::f16, DType::q8_0}) {
+    const int n_head = 10, head_dim = 128, n_kv = 2000, n_layers = 16;
+    const int64_t n = int64_t(n_head) * n_kv * head_dim, bytes = dtype_row_bytes(dtype, n);
+    std::vector<float> values(static_cast<size_t>(n));
+    for (size_t i = 0; i < values.size(); ++i) values[i] = 0.01f * float(int(i % 97) - 48);
+    std::vector<unsigned char> kv(size_t(bytes) * 2 * n_layers);  // (n_layers, k | v, n_head, n_kv, head_dim)
+    for (int i = 0; i < 2 * n_layers; ++i) f32_to_dtype(dtype, values.data(), n, kv.data() + i * bytes);
+    std::vector<float> q(size_t(n_head) * head_dim, 0.3f), out(q.size());
+    AttentionArgs a;
+    a.n_q = 1;
+    a.n_kv = n_kv;
+    a.n_head = n_head;
+    a.head_dim = head_dim;
+    a.scale = 0.1f;
+    a.causal = true;
+    a.kv_dtype = dtype;
+    a.q = q.data();
+    a.q_row = a.out_row = n_head * head_dim;
+    a.q_head = a.out_head = a.k_row = a.v_row = head_dim;
+    a.k_head = a.v_head = int64_t(n_kv) * head_dim;
+    a.out = out.data();
+    auto step = [&](int layer_threads) {
+      for (int l = 0; l < n_layers; ++l) {
+        a.k = kv.data() + 2 * l * bytes;
+        a.v = kv.data() + (2 * l + 1) * bytes;
+        attention(a, layer_threads);
+      }
+    };
+    for (int t : {1, threads}) {
+      double best = 1e30;
+      for (int r = 0; r < 7; ++r) {
+        const double t0 = now();
+        step(t);
+        best = std::min(best, now() - t0);
+      }
+      std::printf("attention KV %-4s (%d heads x %d, %d keys) x %d layers, %d thread(s): %6.2f GB/s, %5.2f ns a key and head\n",
+                  dtype_name(dtype), n_head, head_dim, n_kv, n_layers, t, 2.0 * bytes * n_layers / best * 1e-9,
+                  best / n_layers / n_head / n_kv * 1e9);
+    }
   }
   return 0;
 }

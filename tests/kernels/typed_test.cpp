@@ -6,6 +6,7 @@
 // depends on the thread count.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <vector>
@@ -314,6 +315,71 @@ TEST_P(TypedTest, AttentionOnHalfKvEqualsWidened) {
         attention(a, 2);
         ASSERT_EQ(half, full) << "head_dim " << head_dim << " n_q " << n_q << " causal " << causal;
         for (size_t i = 0; i < half.size(); ++i) ASSERT_NEAR(half[i], want[i], 2e-5) << i;
+      }
+    }
+  }
+}
+
+// The rule of the decoding path's q8 query: per block of 32, d = max|x| / 127, q = round(x / d).
+std::vector<float> quantized_dequantized(const float* x, int n) {
+  std::vector<float> out(static_cast<size_t>(n));
+  for (int b = 0; b < n; b += 32) {
+    float amax = 0.0f;
+    for (int i = 0; i < 32; ++i) amax = std::max(amax, std::fabs(x[b + i]));
+    const float d = amax / 127.0f, inv = d != 0.0f ? 1.0f / d : 0.0f;
+    for (int i = 0; i < 32; ++i) out[size_t(b + i)] = d * std::clamp(std::nearbyint(x[b + i] * inv), -127.0f, 127.0f);
+  }
+  return out;
+}
+
+// q8_0 keys and values: the blocked path (many queries) gives exactly what f32 K/V holding the
+// widened values give; the single-query path is the reference over the widened K/V with each
+// query head quantized to q8 (the integer products' definition), within float rounding; neither
+// depends on the thread count.
+TEST_P(TypedTest, AttentionOnQ8KvMatchesItsDefinition) {
+  uint64_t seed = 190;
+  for (int head_dim : {32, 128}) {
+    for (int n_q : {1, 3, 70}) {
+      for (bool causal : {false, true}) {
+        const int n_head = 3, n_kv = 150, row = n_head * head_dim;
+        const auto q = random_vec(size_t(n_q) * row, seed++);
+        const Stored k = make_stored(DType::q8_0, n_kv, row, seed++), v = make_stored(DType::q8_0, n_kv, row, seed++);
+        AttentionArgs a;
+        a.n_q = n_q;
+        a.n_kv = n_kv;
+        a.n_head = n_head;
+        a.head_dim = head_dim;
+        a.scale = 0.2f;
+        a.causal = causal;
+        a.q = q.data();
+        a.q_row = row;
+        a.q_head = head_dim;
+        a.k_row = a.v_row = row;
+        a.k_head = a.v_head = head_dim;
+        a.out_row = row;
+        a.out_head = head_dim;
+        std::vector<float> got(size_t(n_q) * row), again(got.size()), want(got.size());
+        a.kv_dtype = DType::q8_0;
+        a.k = k.bytes.data();
+        a.v = v.bytes.data();
+        a.out = got.data();
+        attention(a, 2);
+        a.out = again.data();
+        attention(a, 3);
+        ASSERT_EQ(got, again) << "head_dim " << head_dim << " n_q " << n_q;
+        a.kv_dtype = DType::f32;
+        a.k = k.widened.data();
+        a.v = v.widened.data();
+        a.out = want.data();
+        if (n_q >= 8) {
+          attention(a, 2);
+          ASSERT_EQ(got, want) << "head_dim " << head_dim << " n_q " << n_q << " causal " << causal;
+          continue;
+        }
+        const std::vector<float> q8 = quantized_dequantized(q.data(), int(q.size()));
+        a.q = q8.data();
+        ref::attention(a);
+        for (size_t i = 0; i < got.size(); ++i) ASSERT_NEAR(got[i], want[i], 2e-5) << "head_dim " << head_dim << " " << i;
       }
     }
   }

@@ -150,7 +150,8 @@ TEST(BatchedStep, EachSequenceDecodesAsAlone) {
   wide.decoder.n_head = 4;
   wide.decoder.head_size = 32;
   wide.decoder.intermediate_size = 256;
-  // Every dtype with both KV dtypes on one thread; the wide model on 3 threads, more than the
+  // Every dtype with f32 and f16 KV on one thread; the wide model (heads of 32, which a q8_0 KV
+  // cache needs) with f32 and q8_0 KV on 3 threads, more than the
   // cores here, which is slow (each of the many small parallel regions waits for a core).
   for (DType dtype : {DType::f32, DType::f16, DType::bf16, DType::q8_0}) {
     for (const bool is_wide : {false, true}) {
@@ -160,7 +161,7 @@ TEST(BatchedStep, EachSequenceDecodesAsAlone) {
       ASSERT_TRUE(write_random_weights(path, config, RandomInit{3}, dtype, "{}").ok());
       auto loaded = load_model(path);
       ASSERT_TRUE(loaded.ok()) << loaded.status().message();
-      if (is_wide) expect_batch_equals_alone(loaded->model, config, {DType::f32}, {3}, name);
+      if (is_wide) expect_batch_equals_alone(loaded->model, config, {DType::f32, DType::q8_0}, {3}, name);
       else expect_batch_equals_alone(loaded->model, config, {DType::f32, DType::f16}, {1}, name);
     }
   }

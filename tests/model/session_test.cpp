@@ -185,7 +185,7 @@ TEST(Session, SameLogitsForAnyThreadCount) {
   const TestModel t = make_model(cfg, 10);
   const Condition cond = random_condition(t.config, 33, 11);
   const auto tokens = random_tokens(t.config, 150, 12);
-  for (DType kv : {DType::f32, DType::f16}) {
+  for (DType kv : {DType::f32, DType::f16, DType::q8_0}) {
     std::vector<float> first;
     for (int threads : {1, 2, 3}) {
       auto session = Session::create(t.model, cond, threads, kv);
@@ -229,11 +229,43 @@ TEST(Session, HalfKvCacheStaysCloseAcrossSlides) {
     ASSERT_LT(err, 5e-3) << "position " << p;
   }
   EXPECT_GT(worst, 0.0);  // the cache really is f16
-  for (DType bad : {DType::bf16, DType::q8_0}) {
-    auto s = Session::create(t.model, cond, 1, bad);
-    ASSERT_FALSE(s.ok());
-    EXPECT_EQ(s.status().code(), ErrorCode::usage);
+  auto bf16 = Session::create(t.model, cond, 1, DType::bf16);
+  ASSERT_FALSE(bf16.ok());
+  EXPECT_EQ(bf16.status().code(), ErrorCode::usage);
+  // q8_0 rows are blocks of 32 values: heads of 16 cannot be stored so.
+  auto q8 = Session::create(t.model, cond, 1, DType::q8_0);
+  ASSERT_FALSE(q8.ok());
+  EXPECT_EQ(q8.status().code(), ErrorCode::usage);
+  EXPECT_NE(q8.status().message().find("head size"), std::string::npos) << q8.status().message();
+}
+
+// A q8_0 KV cache (heads of 32): logits stay near the f32 cache's at every step, across window
+// slides and rebuilds, with a looser bound than f16's (8-bit values and, in the decoding steps,
+// an 8-bit query for the scores).
+TEST(Session, Q8KvCacheStaysCloseAcrossSlides) {
+  ModelConfig cfg = tiny();
+  cfg.decoder.n_embd = 64;
+  cfg.decoder.n_head = 2;
+  cfg.decoder.head_size = 32;
+  const TestModel t = make_model(cfg, 19);
+  const Condition cond = random_condition(t.config, 17, 20);
+  const auto tokens = random_tokens(t.config, 200, 21);  // three rebuilds, as above
+  auto full = Session::create(t.model, cond, 2, DType::f32);
+  auto q8 = Session::create(t.model, cond, 2, DType::q8_0);
+  ASSERT_TRUE(full.ok() && q8.ok()) << q8.status().message();
+  EXPECT_EQ(q8->kv_dtype(), DType::q8_0);
+  const int V = t.config.decoder.vocab_size;
+  const std::span<const int32_t> prompt(tokens.data(), 10);
+  ASSERT_TRUE(full->begin(prompt).ok() && q8->begin(prompt).ok());
+  double worst = 0.0;
+  for (size_t p = 10; p < tokens.size(); ++p) {
+    ASSERT_TRUE(full->step(tokens[p]).ok() && q8->step(tokens[p]).ok());
+    const double err = rel_error(q8->logits(), full->logits().data(), V);
+    worst = std::max(worst, err);
+    ASSERT_LT(err, 1e-2) << "position " << p;
   }
+  EXPECT_GT(worst, 0.0);
+  EXPECT_LT(q8->allocated_bytes(), full->allocated_bytes());
 }
 
 TEST(Session, BeginStartsOver) {

@@ -254,7 +254,7 @@ TEST(BatchRun, MemoryForTheBatchIsCheckedUpFront) {
   EXPECT_EQ(fits->parallel_patches, 8);
 
   // Automatic: the default, lowered to what fits (here: room for exactly three patches).
-  auto loaded = load_pipeline_model(model);
+  auto loaded = load_pipeline_model(model, DType::f32);
   ASSERT_TRUE(loaded.ok());
   const ModelConfig& config = loaded->model.config();
   const uint64_t sequence = session_bytes(loaded->model, DType::f32, o.max_patch_tokens + 1 + 9 * config.extensions.max_boundary_faces);

@@ -182,9 +182,12 @@ float round_bf16(float x);
 // (lit-gpt, Michelangelo) and per-head caches are read in place:
 //   q(i, h) = q + i·q_row + h·q_head  (head_dim values), same for k, v, out.
 // Query i attends to keys j < n_kv when not causal, to j ≤ i + (n_kv − n_q) when causal
-// (bottom-right aligned: the last query sees every key). Keys and values are f32 or f16
-// (kv_dtype; strides in elements); an f16 K/V gives exactly what f32 K/V holding the same
-// (f16-rounded) values gives.
+// (bottom-right aligned: the last query sees every key). Keys and values are f32, f16 or q8_0
+// (kv_dtype; strides in elements, for q8_0 multiples of 32, as is head_dim). An f16 K/V gives
+// exactly what f32 K/V holding the same (f16-rounded) values gives; so does a q8_0 K/V with more
+// than a few queries (the blocked path), while a single query (decoding) is quantized to q8 per
+// block of 32 for integer dot products with the keys, as q8_0 weights' products do (values are
+// always widened exactly).
 struct AttentionArgs {
   int n_q = 0;
   int n_kv = 0;

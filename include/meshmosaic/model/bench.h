@@ -22,7 +22,7 @@ struct BenchOptions {
   int n_points = 0;           // 0: the config's n_points
   bool full_window = true;    // also time decoding near the end of a full window (needs a long prefill)
   double bandwidth_gib = 2.0; // buffer of the bandwidth measurement
-  DType kv_dtype = DType::f32;   // of the KV cache: f32 | f16
+  DType kv_dtype = DType::f32;   // of the KV cache: f32 | f16 | q8_0
   // Batched decoding: sequences stepped together (Session::step_batch), one figure per size.
   std::vector<int> batch_sizes;
   // Model files at least this large serve as the buffer of bandwidth passes between timed rounds

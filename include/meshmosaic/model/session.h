@@ -27,7 +27,7 @@ namespace mm {
 // (9000 / 4500) this is 4500 · (floor(p / 4500) − 1), deepmesh-model.md §5.4.
 int64_t window_start(const DecoderConfig& decoder, int64_t p);
 
-// "f32" or "f16", the KV cache dtypes a Session supports; anything else is a usage error that
+// "f32", "f16" or "q8_0", the KV cache dtypes a Session supports; anything else is a usage error that
 // names the option (e.g. "--kv-type").
 Result<DType> parse_kv_dtype(std::string_view name, std::string_view option);
 
@@ -43,14 +43,18 @@ Result<std::shared_ptr<const ConditionKV>> encode_condition_kv(const Model& mode
 // most max_tokens tokens: the up-front memory check of a batch. Its condition K/V is apart:
 // condition_kv_bytes, for a condition of n_ctx tokens.
 uint64_t session_bytes(const Model& model, DType kv_dtype, int64_t max_tokens);
+
+// Whether sessions of `model` can hold their KV caches in kv_dtype (f32, f16 and q8_0; q8_0 needs
+// a head size that is a multiple of 32): a usage error that says why, else ok.
+Status check_kv_dtype(const Model& model, DType kv_dtype);
 uint64_t condition_kv_bytes(const Model& model, int64_t n_ctx);
 
 class Session {
  public:
   // Allocates the caches (they are filled lazily) over the condition K/V of `model` (shared: the
-  // session keeps it alive). The self-attention KV caches hold f32 or f16 (half the bytes read per
-  // step at long context; keys and values are rounded to f16 as they are stored, everything else
-  // stays f32).
+  // session keeps it alive). The self-attention KV caches hold f32, f16 (half the bytes read per
+  // step at long context) or q8_0 (a little over a quarter; the head size must be a multiple of
+  // 32): keys and values are rounded to the dtype as they are stored, everything else stays f32.
   static Result<Session> create(const Model& model, std::shared_ptr<const ConditionKV> condition, int n_threads,
                                 DType kv_dtype = DType::f32);
   // The same, encoding the condition's K/V for this session alone.

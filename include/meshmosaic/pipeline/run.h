@@ -86,7 +86,7 @@ struct RunOptions {
   std::optional<double> min_fit;
   Fallback fallback = Fallback::none;
   int threads = 0;                // 0: OpenMP default (all cores)
-  DType kv_dtype = DType::f32;    // KV caches of the model: f32 | f16
+  DType kv_dtype = DType::f32;    // KV caches of the model: f32 | f16 | q8_0
   std::string report_path;        // JSON report, written atomically
   std::string dump_dir;           // per-patch meshes and the label file
   // A PNG of the input | the output, each coloured by patch (iso view, one frame), written after
@@ -169,7 +169,7 @@ struct RunReport {
 // How a model generator runs the engine.
 struct EngineOptions {
   int threads = 0;               // 0: OpenMP default (all cores)
-  DType kv_dtype = DType::f32;   // of the KV caches: f32 | f16
+  DType kv_dtype = DType::f32;   // of the KV caches: f32 | f16 | q8_0
 };
 using GeneratorFactory =
     std::function<Result<std::unique_ptr<PatchGenerator>>(const std::string& model_path, const EngineOptions& engine)>;
