@@ -64,7 +64,8 @@ MM_TARGET_AVX2 uint32_t sum_avx2(const int32_t* p, size_t n) {
         if constexpr (kPrefetch) {
           if (c % 2 == 0) _mm_prefetch(reinterpret_cast<const char*>(s + kStreamPrefetch + 8 * c), _MM_HINT_T0);
         }
-        a[r * kPer + c] = _mm256_add_epi32(a[r * kPer + c], _mm256_load_si256(reinterpret_cast<const __m256i*>(s + 8 * c)));
+        const __m256i v = _mm256_load_si256(reinterpret_cast<const __m256i*>(s + 8 * c));
+        a[r * kPer + c] = _mm256_add_epi32(a[r * kPer + c], v);
       }
     }
   }
@@ -120,8 +121,10 @@ double measure_read_bandwidth_of(const void* data, size_t bytes, int n_threads, 
   const Isa isa = active_isa();
   volatile uint32_t sink = 0;  // unsigned: the sums wrap
   double best = 0.0;
+  // The portable sum has one form.
+  const int n_forms = isa == Isa::portable ? 1 : 3;
   for (int r = 0; r < reps; ++r) {
-    for (const int form : {0, 1, 2}) {
+    for (int form = 0; form < n_forms; ++form) {
       const auto t0 = std::chrono::steady_clock::now();
       uint32_t total = 0;
 #pragma omp parallel num_threads(n_threads) reduction(+ : total)

@@ -276,6 +276,22 @@ TEST_P(TypedTest, BatchedMatvecEqualsOneVectorAtATime) {
   }
 }
 
+// Attention over rows of n_head heads side by side (q, k, v and out alike), scale 0.2; k, v and
+// out are left to the caller.
+AttentionArgs interleaved_heads(int n_q, int n_kv, int n_head, int head_dim, bool causal, const float* q) {
+  AttentionArgs a;
+  a.n_q = n_q;
+  a.n_kv = n_kv;
+  a.n_head = n_head;
+  a.head_dim = head_dim;
+  a.scale = 0.2f;
+  a.causal = causal;
+  a.q = q;
+  a.q_row = a.k_row = a.v_row = a.out_row = int64_t(n_head) * head_dim;
+  a.q_head = a.k_head = a.v_head = a.out_head = head_dim;
+  return a;
+}
+
 // f16 keys and values give exactly what f32 keys and values holding the same values give, on the
 // single-query path and the blocked (GEMM) path, and match the reference.
 TEST_P(TypedTest, AttentionOnHalfKvEqualsWidened) {
@@ -286,20 +302,7 @@ TEST_P(TypedTest, AttentionOnHalfKvEqualsWidened) {
         const int n_head = 3, n_kv = 150, row = n_head * head_dim;
         const auto q = random_vec(size_t(n_q) * row, seed++);
         const Stored k = make_stored(DType::f16, n_kv, row, seed++), v = make_stored(DType::f16, n_kv, row, seed++);
-        AttentionArgs a;
-        a.n_q = n_q;
-        a.n_kv = n_kv;
-        a.n_head = n_head;
-        a.head_dim = head_dim;
-        a.scale = 0.2f;
-        a.causal = causal;
-        a.q = q.data();
-        a.q_row = row;
-        a.q_head = head_dim;
-        a.k_row = a.v_row = row;
-        a.k_head = a.v_head = head_dim;
-        a.out_row = row;
-        a.out_head = head_dim;
+        AttentionArgs a = interleaved_heads(n_q, n_kv, n_head, head_dim, causal, q.data());
         std::vector<float> half(size_t(n_q) * row), full(size_t(n_q) * row), want(size_t(n_q) * row);
         a.kv_dtype = DType::f16;
         a.k = k.bytes.data();
@@ -344,20 +347,7 @@ TEST_P(TypedTest, AttentionOnQ8KvMatchesItsDefinition) {
         const int n_head = 3, n_kv = 150, row = n_head * head_dim;
         const auto q = random_vec(size_t(n_q) * row, seed++);
         const Stored k = make_stored(DType::q8_0, n_kv, row, seed++), v = make_stored(DType::q8_0, n_kv, row, seed++);
-        AttentionArgs a;
-        a.n_q = n_q;
-        a.n_kv = n_kv;
-        a.n_head = n_head;
-        a.head_dim = head_dim;
-        a.scale = 0.2f;
-        a.causal = causal;
-        a.q = q.data();
-        a.q_row = row;
-        a.q_head = head_dim;
-        a.k_row = a.v_row = row;
-        a.k_head = a.v_head = head_dim;
-        a.out_row = row;
-        a.out_head = head_dim;
+        AttentionArgs a = interleaved_heads(n_q, n_kv, n_head, head_dim, causal, q.data());
         std::vector<float> got(size_t(n_q) * row), again(got.size()), want(got.size());
         a.kv_dtype = DType::q8_0;
         a.k = k.bytes.data();
