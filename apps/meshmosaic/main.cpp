@@ -75,7 +75,9 @@ int main(int argc, char** argv) {
                "exit with code " + std::to_string(mm::kExitPoorFit) + " when the output is poor (it is still written)");
   app.add_option("--threads", o.threads, "worker threads (0 = all cores)")->capture_default_str();
   std::string kv_type = "f32";
-  app.add_option("--kv-type", kv_type, "KV cache dtype: f32 | f16 (half the cache bytes read per token) | q8_0 (about a quarter)")->capture_default_str();
+  app.add_option("--kv-type", kv_type,
+                 "KV cache dtype: f32 | f16 (half the cache bytes read per token) | q8_0 (about a quarter)")
+      ->capture_default_str();
   app.add_option("--report", o.report_path, "write a JSON report here");
   app.add_option("--dump-patches", o.dump_dir, "write each input and generated patch and the labels here");
   app.add_option("--preview", o.preview_path,

@@ -162,7 +162,8 @@ void weighted_sum(const float* p, const typename E::T* v, int64_t v_row, int n, 
 // widened exactly (an f16 scale times an int8 fits f32's mantissa), then the chain of FMAs per
 // output is weighted_sum's over f32 rows holding those values: the same bits on every ISA.
 MM_TARGET_AVX512 inline __m512 widen16_q8_avx512(const int8_t* q, __m512 d) {
-  return _mm512_mul_ps(d, _mm512_cvtepi32_ps(_mm512_cvtepi8_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(q)))));
+  const __m128i bytes = _mm_loadu_si128(reinterpret_cast<const __m128i*>(q));
+  return _mm512_mul_ps(d, _mm512_cvtepi32_ps(_mm512_cvtepi8_epi32(bytes)));
 }
 
 // W blocks (32 · W dims) per pass over the rows.
@@ -174,7 +175,8 @@ MM_TARGET_AVX512 inline void weighted_sum_q8_blocks_avx512(const float* p, const
   const int64_t ahead = std::max<int64_t>(1, 2048 / (W * kQ8BlockBytes)) * v_row_blocks;
   for (int j = 0; j < n; ++j, v += v_row_blocks) {
     const __m512 pj = _mm512_set1_ps(p[j]);
-    for (int c = 0; c < W * kQ8BlockBytes; c += 64) _mm_prefetch(reinterpret_cast<const char*>(v + ahead) + c, _MM_HINT_T0);
+    const char* next = reinterpret_cast<const char*>(v + ahead);
+    for (int c = 0; c < W * kQ8BlockBytes; c += 64) _mm_prefetch(next + c, _MM_HINT_T0);
     for (int b = 0; b < W; ++b) {
       const __m512 d = _mm512_cvtph_ps(_mm256_set1_epi16(static_cast<short>(v[b].d)));
       acc[2 * b] = _mm512_fmadd_ps(pj, widen16_q8_avx512(v[b].qs, d), acc[2 * b]);

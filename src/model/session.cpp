@@ -589,7 +589,8 @@ Result<std::shared_ptr<const ConditionKV>> encode_condition_kv(const Model& mode
 
 Status check_kv_dtype(const Model& model, DType kv_dtype) {
   if (kv_dtype != DType::f32 && kv_dtype != DType::f16 && kv_dtype != DType::q8_0) {
-    return usage_error(std::string("KV cache dtype ") + dtype_name(kv_dtype) + ": only f32, f16 and q8_0 are supported");
+    return usage_error(std::string("KV cache dtype ") + dtype_name(kv_dtype) +
+                       ": only f32, f16 and q8_0 are supported");
   }
   const int head_size = model.config().decoder.head_size;
   if (kv_dtype == DType::q8_0 && head_size % kQ8Block != 0) {

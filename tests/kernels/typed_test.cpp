@@ -369,7 +369,8 @@ TEST_P(TypedTest, AttentionOnQ8KvMatchesItsDefinition) {
         const std::vector<float> q8 = quantized_dequantized(q.data(), int(q.size()));
         a.q = q8.data();
         ref::attention(a);
-        for (size_t i = 0; i < got.size(); ++i) ASSERT_NEAR(got[i], want[i], 2e-5) << "head_dim " << head_dim << " " << i;
+        for (size_t i = 0; i < got.size(); ++i)
+          ASSERT_NEAR(got[i], want[i], 2e-5) << "head_dim " << head_dim << " n_q " << n_q << " value " << i;
       }
     }
   }

@@ -43,11 +43,11 @@ Result<std::shared_ptr<const ConditionKV>> encode_condition_kv(const Model& mode
 // most max_tokens tokens: the up-front memory check of a batch. Its condition K/V is apart:
 // condition_kv_bytes, for a condition of n_ctx tokens.
 uint64_t session_bytes(const Model& model, DType kv_dtype, int64_t max_tokens);
+uint64_t condition_kv_bytes(const Model& model, int64_t n_ctx);
 
 // Whether sessions of `model` can hold their KV caches in kv_dtype (f32, f16 and q8_0; q8_0 needs
 // a head size that is a multiple of 32): a usage error that says why, else ok.
 Status check_kv_dtype(const Model& model, DType kv_dtype);
-uint64_t condition_kv_bytes(const Model& model, int64_t n_ctx);
 
 class Session {
  public:
