@@ -26,9 +26,15 @@ namespace mm {
 
 namespace k = kernels;
 
+namespace {
+
+bool is_kv_dtype(DType d) { return d == DType::f32 || d == DType::f16 || d == DType::q8_0; }
+
+}  // namespace
+
 Result<DType> parse_kv_dtype(std::string_view name, std::string_view option) {
   const std::optional<DType> d = parse_dtype(name);
-  if (d == DType::f32 || d == DType::f16 || d == DType::q8_0) return *d;
+  if (d && is_kv_dtype(*d)) return *d;
   return usage_error(std::string(option) + ": unknown KV cache dtype '" + std::string(name) + "' (f32, f16, q8_0)");
 }
 
@@ -588,7 +594,7 @@ Result<std::shared_ptr<const ConditionKV>> encode_condition_kv(const Model& mode
 }
 
 Status check_kv_dtype(const Model& model, DType kv_dtype) {
-  if (kv_dtype != DType::f32 && kv_dtype != DType::f16 && kv_dtype != DType::q8_0) {
+  if (!is_kv_dtype(kv_dtype)) {
     return usage_error(std::string("KV cache dtype ") + dtype_name(kv_dtype) +
                        ": only f32, f16 and q8_0 are supported");
   }
