@@ -342,6 +342,74 @@ void row_to_f32(DType dtype, const void* row, int64_t first, int64_t n, float* o
   }
 }
 
+namespace {
+
+MM_TARGET_AVX2 void f16_from_f32_avx2(const float* src, int64_t n, uint16_t* dst) {
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m128i h = _mm256_cvtps_ph(_mm256_loadu_ps(src + i), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + i), h);
+  }
+  for (; i < n; ++i) dst[i] = f32_to_f16(src[i]);
+}
+
+// The largest |x[i]| of a block of 32: std::max's rule and fmax's, a NaN never taken (max_ps
+// returns its second operand when either is NaN).
+MM_TARGET_AVX2 inline float block_amax_avx2(const float* x) {
+  const __m256 sign = _mm256_set1_ps(-0.0f);
+  __m256 m = _mm256_setzero_ps();
+  for (int i = 0; i < kQ8Block; i += 8) m = _mm256_max_ps(_mm256_andnot_ps(sign, _mm256_loadu_ps(x + i)), m);
+  __m128 h = _mm_max_ps(_mm256_castps256_ps128(m), _mm256_extractf128_ps(m, 1));
+  h = _mm_max_ps(h, _mm_movehl_ps(h, h));
+  return _mm_cvtss_f32(_mm_max_ss(h, _mm_movehdup_ps(h)));
+}
+
+// Four vectors of 8 int32 in [-128, 127] as 32 int8, in order.
+MM_TARGET_AVX2 inline __m256i pack_int8_avx2(__m256i a0, __m256i a1, __m256i a2, __m256i a3) {
+  const __m256i bytes = _mm256_packs_epi16(_mm256_packs_epi32(a0, a1), _mm256_packs_epi32(a2, a3));
+  return _mm256_permutevar8x32_epi32(bytes, _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7));
+}
+
+// f32_to_dtype's q8_0 rule for one block, bit for bit: lround (half away from zero) as the
+// truncation plus one step where the dropped part is at least a half (exact below 2^23); NaN
+// gives 0, as glibc's lroundf cast to int8.
+MM_TARGET_AVX2 void quantize_block_q8_0_avx2(const float* x, BlockQ8_0& out) {
+  const float amax = block_amax_avx2(x);
+  const float d = amax / 127.0f;
+  const __m256 id = _mm256_set1_ps(d != 0.0f ? 1.0f / d : 0.0f);
+  const __m256 sign = _mm256_set1_ps(-0.0f), half = _mm256_set1_ps(0.5f), one = _mm256_set1_ps(1.0f);
+  __m256i q[4];
+  for (int c = 0; c < 4; ++c) {
+    const __m256 v = _mm256_mul_ps(_mm256_loadu_ps(x + 8 * c), id);
+    const __m256 t = _mm256_round_ps(v, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);
+    const __m256 up = _mm256_cmp_ps(_mm256_andnot_ps(sign, _mm256_sub_ps(v, t)), half, _CMP_GE_OQ);
+    const __m256 r = _mm256_add_ps(t, _mm256_and_ps(up, _mm256_or_ps(one, _mm256_and_ps(sign, v))));
+    q[c] = _mm256_and_si256(_mm256_cvttps_epi32(r), _mm256_castps_si256(_mm256_cmp_ps(v, v, _CMP_ORD_Q)));
+  }
+  out.d = f32_to_f16(d);
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.qs), pack_int8_avx2(q[0], q[1], q[2], q[3]));
+}
+
+// quantize_q8_activation_into's rule for one block of finite values, bit for bit: q =
+// clamp(nearbyint(x / d)) (round_ps to nearest even, as nearbyint in the default rounding mode),
+// stored as q + offset (offset 128: q ^ 0x80).
+MM_TARGET_AVX2 float quantize_block_q8_avx2(const float* x, uint8_t offset, uint8_t* q) {
+  const float db = block_amax_avx2(x) / 127.0f;
+  const __m256 inv = _mm256_set1_ps(db != 0.0f ? 1.0f / db : 0.0f);
+  const __m256 lo = _mm256_set1_ps(-127.0f), hi = _mm256_set1_ps(127.0f);
+  __m256i v[4];
+  for (int c = 0; c < 4; ++c) {
+    const __m256 r = _mm256_round_ps(_mm256_mul_ps(_mm256_loadu_ps(x + 8 * c), inv),
+                                     _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    v[c] = _mm256_cvttps_epi32(_mm256_min_ps(_mm256_max_ps(r, lo), hi));
+  }
+  const __m256i packed = pack_int8_avx2(v[0], v[1], v[2], v[3]);
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(q), _mm256_xor_si256(packed, _mm256_set1_epi8(char(offset))));
+  return db;
+}
+
+}  // namespace
+
 size_t q8_activation_floats(int k) {
   // nb scales rounded up to 8 floats, so the 8-bit values start on a 32-byte boundary; then the
   // values (k bytes) and, for VNNI, the scales eight times each.
@@ -356,18 +424,23 @@ Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf) {
   auto* q = reinterpret_cast<uint8_t*>(buf + ((size_t(nb) + 7) & ~size_t(7)));
   float* d8 = reinterpret_cast<float*>(q + k);
   const uint8_t offset = vnni ? 128 : 0;  // q + 128 wraps to the bits of the int8 q when offset is 0
+  const bool vector = active_isa() != Isa::portable;
   for (int b = 0; b < nb; ++b) {
     const float* xb = x + b * kQ8Block;
-    float amax = 0.0f;
-    for (int i = 0; i < kQ8Block; ++i) amax = std::max(amax, std::fabs(xb[i]));
-    const float db = amax / 127.0f;
-    const float inv = db != 0.0f ? 1.0f / db : 0.0f;
-    d[b] = db;
-    if (vnni) std::fill(d8 + 8 * b, d8 + 8 * b + 8, db);
-    for (int i = 0; i < kQ8Block; ++i) {
-      const int v = int(std::clamp(std::nearbyint(xb[i] * inv), -127.0f, 127.0f));
-      q[b * kQ8Block + i] = static_cast<uint8_t>(v + offset);
+    uint8_t* qb = q + b * kQ8Block;
+    if (vector) {
+      d[b] = quantize_block_q8_avx2(xb, offset, qb);
+    } else {
+      float amax = 0.0f;
+      for (int i = 0; i < kQ8Block; ++i) amax = std::max(amax, std::fabs(xb[i]));
+      d[b] = amax / 127.0f;
+      const float inv = d[b] != 0.0f ? 1.0f / d[b] : 0.0f;
+      for (int i = 0; i < kQ8Block; ++i) {
+        const int v = int(std::clamp(std::nearbyint(xb[i] * inv), -127.0f, 127.0f));
+        qb[i] = static_cast<uint8_t>(v + offset);
+      }
     }
+    if (vnni) std::fill(d8 + 8 * b, d8 + 8 * b + 8, d[b]);
   }
   if (vnni) return {d, nullptr, q, d8, nb};
   return {d, reinterpret_cast<const int8_t*>(q), nullptr, nullptr, nb};
@@ -421,5 +494,20 @@ void dot_rows_q8_vectors(const Matrix& w, int64_t r0, int64_t n_rows, int n_vect
 }  // namespace detail
 
 void row_to_f32(const Matrix& w, int64_t r, float* out) { detail::row_to_f32(w.dtype, w.row(r), 0, w.cols, out); }
+
+void row_from_f32(DType dtype, const float* src, int64_t n, void* dst) {
+  if (active_isa() == Isa::portable || (dtype != DType::f16 && dtype != DType::q8_0)) {
+    f32_to_dtype(dtype, src, n, dst);
+  } else if (dtype == DType::f16) {
+    detail::f16_from_f32_avx2(src, n, static_cast<uint16_t*>(dst));
+  } else {
+    auto* blocks = static_cast<unsigned char*>(dst);  // any alignment: BlockQ8_0 is 34 bytes
+    for (int64_t b = 0; b < n / kQ8Block; ++b) {
+      BlockQ8_0 block;
+      detail::quantize_block_q8_0_avx2(src + b * kQ8Block, block);
+      std::memcpy(blocks + b * kQ8BlockBytes, &block, kQ8BlockBytes);
+    }
+  }
+}
 
 }  // namespace mm::kernels

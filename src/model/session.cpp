@@ -266,8 +266,8 @@ struct Session::Impl {
       for (int h = 0; h < H; ++h) {
         k::rope_apply(row + h * D, D, cos_t + int64_t(i) * half, sin_t + int64_t(i) * half);
         k::rope_apply(row + C + h * D, D, cos_t + int64_t(i) * half, sin_t + int64_t(i) * half);
-        f32_to_dtype(kv_dtype, row + C + h * D, D, kc + dtype_row_bytes(kv_dtype, (h * cap + slot) * D));
-        f32_to_dtype(kv_dtype, row + 2 * C + h * D, D, vc + dtype_row_bytes(kv_dtype, (h * cap + slot) * D));
+        k::row_from_f32(kv_dtype, row + C + h * D, D, kc + dtype_row_bytes(kv_dtype, (h * cap + slot) * D));
+        k::row_from_f32(kv_dtype, row + 2 * C + h * D, D, vc + dtype_row_bytes(kv_dtype, (h * cap + slot) * D));
       }
     }
     k::AttentionArgs sa;

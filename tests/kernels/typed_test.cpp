@@ -52,6 +52,49 @@ TEST_P(TypedTest, RowsConvertExactly) {
   }
 }
 
+// Blocks of 32 that test the quantizers' rounding: exact halves after scaling (amax 127 gives a
+// scale of 1, amax 127/8 one of 1/8), an all-zero block, subnormal and huge magnitudes, random.
+std::vector<float> rounding_blocks() {
+  std::vector<float> x;
+  for (float unit : {1.0f, 0.125f}) {
+    for (int i = 0; i < 32; ++i) x.push_back((i == 0 ? 127.0f : float(i % 2 ? -1 : 1) * (float(4 * i) + 0.5f)) * unit);
+  }
+  x.insert(x.end(), 32, 0.0f);
+  for (float scale : {1e-30f, 1e30f, 3.0f, 0.01f}) {
+    const auto r = testing_util::random_vec(32, uint64_t(scale * 7 + 11), scale);
+    x.insert(x.end(), r.begin(), r.end());
+  }
+  return x;
+}
+
+TEST_P(TypedTest, VectorQuantizersRoundAsTheScalarRules) {
+  std::vector<float> x = rounding_blocks();
+  const int k = int(x.size());
+  // KV rows: row_from_f32 against f32_to_dtype, bytes equal (f16 also at its limits).
+  for (DType dtype : {DType::f16, DType::q8_0}) {
+    std::vector<float> src = x;
+    if (dtype == DType::f16) src.insert(src.end(), {65519.0f, 65520.0f, -1e-8f, 6e-8f, 3e-8f, -0.0f, 1e-5f, 2.98e-8f});
+    const size_t bytes = size_t(dtype_row_bytes(dtype, int64_t(src.size())));
+    std::vector<unsigned char> got(bytes), want(bytes);
+    row_from_f32(dtype, src.data(), int64_t(src.size()), got.data());
+    f32_to_dtype(dtype, src.data(), int64_t(src.size()), want.data());
+    ASSERT_EQ(got, want) << dtype_name(dtype);
+  }
+  // The activation's q8 blocks, seen through one-hot q8_0 rows: row i of the product is
+  // d_w · d_x · q_i rounded the same way on every ISA, so equal bits mean equal q.
+  std::vector<float> identity(size_t(k) * k, 0.0f);
+  for (int i = 0; i < k; ++i) identity[size_t(i) * k + i] = 1.0f;
+  std::vector<unsigned char> w(size_t(dtype_row_bytes(DType::q8_0, int64_t(k) * k)));
+  f32_to_dtype(DType::q8_0, identity.data(), int64_t(k) * k, w.data());
+  const Matrix wm{DType::q8_0, w.data(), k, k, k};
+  std::vector<float> got(k), want(k);
+  matvec(wm, x.data(), nullptr, got.data(), 1);
+  set_isa(Isa::portable);
+  matvec(wm, x.data(), nullptr, want.data(), 1);
+  set_isa(GetParam());
+  for (int i = 0; i < k; ++i) ASSERT_EQ(got[i], want[i]) << "value " << i << " = " << x[i];
+}
+
 // Short rows (prefetching path), rows with tails of every kind, long rows.
 constexpr int kMatvecShapes[][2] = {{1, 1}, {37, 300}, {64, 128}, {70, 17}, {9, 1000}, {130, 1280}, {5, 33}, {11, 5120}};
 

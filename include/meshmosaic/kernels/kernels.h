@@ -94,6 +94,9 @@ inline Matrix f32_matrix(const float* data, int64_t rows, int64_t cols, int64_t 
 
 // Row r of w as cols floats (embedding lookups, learned queries).
 void row_to_f32(const Matrix& w, int64_t r, float* out);
+// n floats as n values of `dtype` at dst (the KV cache's rows): f32_to_dtype's values, bit for
+// bit for finite values (for q8_0, n a multiple of 32).
+void row_from_f32(DType dtype, const float* src, int64_t n, void* dst);
 
 // ---- matrix products ------------------------------------------------------------------------------
 
