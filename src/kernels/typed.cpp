@@ -172,6 +172,42 @@ MM_TARGET_AVX512_BF16 void dot_q8_vectors_vnni(const BlockQ8_0* w, const Q8Activ
   }
 }
 
+// Four short rows (at most kShortQ8Blocks blocks: a head's keys) against x at once, on rows
+// ldw blocks apart: dot_q8_vectors_vnni<1>'s operations on each row, interleaved so that the four
+// rows' chains overlap, and the four final sums reduced together by a transpose in hsum256's order
+// ((s0 + s2) + (s1 + s3)): the bits of one row at a time. Measured on a Zen 5 VM, one thread, 2000
+// keys of 128 values in L2: 2.6 ns a key against 4.3.
+constexpr int kShortQ8Blocks = 8;
+
+MM_TARGET_AVX512_BF16 void dot_four_short_rows_q8_vnni(const BlockQ8_0* w, int64_t ldw, const Q8Activation& x,
+                                                       float* out) {
+  const int nb = x.n_blocks;
+  const char* ahead = reinterpret_cast<const char*>(w + kQ8VnniPrefetchBlocks);
+  for (int64_t c = 0; c < 4 * ldw * kQ8BlockBytes; c += 64) _mm_prefetch(ahead + c, _MM_HINT_T0);
+  __m512 sum[4];
+  for (int r = 0; r < 4; ++r) sum[r] = _mm512_setzero_ps();
+  int b = 0;
+  for (; b + 2 <= nb; b += 2) {
+    const __m512i xu = _mm512_loadu_si512(x.qu + 32 * b);
+    const __m512 dx = _mm512_loadu_ps(x.d8 + 8 * b);
+    for (int r = 0; r < 4; ++r) {
+      const BlockQ8_0* pair = w + r * ldw + b;
+      const __m512i wq = q8_pair_values(pair);
+      const __m512 dot = _mm512_cvtepi32_ps(_mm512_dpbusd_epi32(q8_neg_corr(wq), xu, wq));
+      sum[r] = _mm512_fmadd_ps(_mm512_mul_ps(q8_pair_scales(pair), dx), dot, sum[r]);
+    }
+  }
+  __m128 v[4];
+  for (int r = 0; r < 4; ++r) {
+    __m256 acc0 = _mm512_castps512_ps256(sum[r]);
+    if (b < nb) acc0 = q8_last_block(w[r * ldw + b], x, b, acc0);
+    const __m256 a = _mm256_add_ps(acc0, _mm512_extractf32x8_ps(sum[r], 1));
+    v[r] = _mm_add_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+  }
+  _MM_TRANSPOSE4_PS(v[0], v[1], v[2], v[3]);
+  _mm_storeu_ps(out, _mm_add_ps(_mm_add_ps(v[0], v[2]), _mm_add_ps(v[1], v[3])));
+}
+
 float dot_q8_portable(const BlockQ8_0* w, const Q8Activation& x) {
   float acc = 0.0f;
   for (int b = 0; b < x.n_blocks; ++b) {
@@ -452,7 +488,14 @@ Q8Activation quantize_q8_activation(const float* x, int k, int slot) {
 
 void dot_rows_q8(const Matrix& w, int64_t r0, int64_t n_rows, const Q8Activation& x, float* out) {
   const Isa isa = active_isa();
-  for (int64_t r = 0; r < n_rows; ++r) {
+  int64_t r = 0;
+  if (isa == Isa::avx512_bf16 && x.n_blocks <= kShortQ8Blocks) {
+    const int64_t ldw = w.row_stride / kQ8Block;
+    for (; r + 4 <= n_rows; r += 4) {
+      dot_four_short_rows_q8_vnni(static_cast<const BlockQ8_0*>(w.row(r0 + r)), ldw, x, out + r);
+    }
+  }
+  for (; r < n_rows; ++r) {
     const auto* row = static_cast<const BlockQ8_0*>(w.row(r0 + r));
     if (isa == Isa::avx512_bf16) {
       dot_q8_vectors_vnni<1>(row, &x, 0, x.n_blocks, nullptr, out + r, 0, row + kQ8VnniPrefetchBlocks);
