@@ -96,15 +96,15 @@ void dot_rows(const float* w, int64_t ldw, const float* x, int k, int64_t n_rows
 // the form the active ISA's kernels read (the other pointers are null).
 struct Q8Activation {
   const float* d = nullptr;    // (n_blocks)
-  const int8_t* qs = nullptr;  // (n_blocks · 32), 32-byte aligned: q (AVX2, portable)
-  const uint8_t* qu = nullptr; // (n_blocks · 32), 32-byte aligned: q + 128 (VNNI's unsigned operand)
+  const int8_t* qs = nullptr;  // (n_blocks · 32), 64-byte aligned: q (AVX2, portable)
+  const uint8_t* qu = nullptr; // (n_blocks · 32), 64-byte aligned: q + 128 (VNNI's unsigned operand)
   const float* d8 = nullptr;   // (n_blocks, 8): each d[b] eight times, for two blocks per 512-bit step (VNNI)
   int n_blocks = 0;
 };
 // Quantizes x (k values, k a multiple of 32) into the calling thread's scratch slot `slot`:
 // per block d = max|x| / 127 and q = round-to-nearest-even(x / d) (0 for an all-zero block).
 Q8Activation quantize_q8_activation(const float* x, int k, int slot);
-// The same into buf: q8_activation_floats(k) floats, 32-byte aligned.
+// The same into buf: q8_activation_floats(k) floats (a multiple of 16), 64-byte aligned.
 size_t q8_activation_floats(int k);
 Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf);
 

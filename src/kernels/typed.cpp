@@ -446,19 +446,27 @@ MM_TARGET_AVX2 float quantize_block_q8_avx2(const float* x, uint8_t offset, uint
 
 }  // namespace
 
+namespace {
+
+// Floats rounded up to a 64-byte line.
+size_t whole_lines(size_t floats) { return (floats + 15) & ~size_t(15); }
+
+}  // namespace
+
 size_t q8_activation_floats(int k) {
-  // nb scales rounded up to 8 floats, so the 8-bit values start on a 32-byte boundary; then the
-  // values (k bytes) and, for VNNI, the scales eight times each.
+  // The scales, the 8-bit values (k bytes) and, for VNNI, the scales eight times each, each part
+  // starting on a 64-byte line, as does the next vector's buffer in a batch: the 512-bit loads of
+  // a pair of blocks never straddle two lines.
   const size_t nb = size_t(k / kQ8Block);
-  return ((nb + 7) & ~size_t(7)) + size_t(k) / 4 + 8 * nb;
+  return whole_lines(nb) + whole_lines(size_t(k) / 4) + whole_lines(8 * nb);
 }
 
 Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf) {
   const int nb = k / kQ8Block;
   const bool vnni = active_isa() == Isa::avx512_bf16;
   float* d = buf;
-  auto* q = reinterpret_cast<uint8_t*>(buf + ((size_t(nb) + 7) & ~size_t(7)));
-  float* d8 = reinterpret_cast<float*>(q + k);
+  auto* q = reinterpret_cast<uint8_t*>(buf + whole_lines(size_t(nb)));
+  float* d8 = buf + whole_lines(size_t(nb)) + whole_lines(size_t(k) / 4);
   const uint8_t offset = vnni ? 128 : 0;  // q + 128 wraps to the bits of the int8 q when offset is 0
   const bool vector = active_isa() != Isa::portable;
   for (int b = 0; b < nb; ++b) {
