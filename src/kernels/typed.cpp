@@ -444,10 +444,6 @@ MM_TARGET_AVX2 float quantize_block_q8_avx2(const float* x, uint8_t offset, uint
   return db;
 }
 
-}  // namespace
-
-namespace {
-
 // Floats rounded up to a 64-byte line.
 size_t whole_lines(size_t floats) { return (floats + 15) & ~size_t(15); }
 

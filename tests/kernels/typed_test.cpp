@@ -142,8 +142,9 @@ TEST_P(TypedTest, Q8VnniEqualsAvx2) {
   if (GetParam() != Isa::avx512_bf16) GTEST_SKIP() << "no VNNI kernels on " << isa_name(GetParam());
   uint64_t seed = 60;
   // Rows of up to 8 blocks (keys of a head) go four at a time: whole groups, tails, odd blocks.
-  for (const auto& sh : {std::array{1, 32}, std::array{37, 320}, std::array{64, 1280}, std::array{9, 96}, std::array{19, 1056},
-                         std::array{70, 128}, std::array{6, 32}, std::array{13, 256}, std::array{11, 224}}) {
+  for (const auto& sh : {std::array{1, 32}, std::array{37, 320}, std::array{64, 1280}, std::array{9, 96},
+                         std::array{19, 1056}, std::array{70, 128}, std::array{6, 32}, std::array{13, 256},
+                         std::array{11, 224}}) {
     const int n = sh[0], k = sh[1];
     Stored w = make_stored(DType::q8_0, n, k, seed++);
     // −128, which the quantizer never writes but a file may hold, in every block.
