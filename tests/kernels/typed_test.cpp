@@ -60,8 +60,9 @@ std::vector<float> rounding_blocks() {
     for (int i = 0; i < 32; ++i) x.push_back((i == 0 ? 127.0f : float(i % 2 ? -1 : 1) * (float(4 * i) + 0.5f)) * unit);
   }
   x.insert(x.end(), 32, 0.0f);
+  uint64_t seed = 11;
   for (float scale : {1e-30f, 1e30f, 3.0f, 0.01f}) {
-    const auto r = testing_util::random_vec(32, uint64_t(scale * 7 + 11), scale);
+    const auto r = testing_util::random_vec(32, seed++, scale);
     x.insert(x.end(), r.begin(), r.end());
   }
   return x;
