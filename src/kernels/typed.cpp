@@ -176,7 +176,8 @@ MM_TARGET_AVX512_BF16 void dot_q8_vectors_vnni(const BlockQ8_0* w, const Q8Activ
 // ldw blocks apart: dot_q8_vectors_vnni<1>'s operations on each row, interleaved so that the four
 // rows' chains overlap, and the four final sums reduced together by a transpose in hsum256's order
 // ((s0 + s2) + (s1 + s3)): the bits of one row at a time. Measured on a Zen 5 VM, one thread, 2000
-// keys of 128 values in L2: 2.6 ns a key against 4.3.
+// keys of 128 values in L2: 4.0 ns a key against 4.3 (3.7 without the prefetches, which 16
+// layers of caches from memory on 2 threads need: 5.45 against 5.7 ns a key and head).
 constexpr int kShortQ8Blocks = 8;
 
 MM_TARGET_AVX512_BF16 void dot_four_short_rows_q8_vnni(const BlockQ8_0* w, int64_t ldw, const Q8Activation& x,
@@ -459,12 +460,13 @@ size_t q8_activation_floats(int k) {
 
 Q8Activation quantize_q8_activation_into(const float* x, int k, float* buf) {
   const int nb = k / kQ8Block;
-  const bool vnni = active_isa() == Isa::avx512_bf16;
+  const Isa isa = active_isa();
+  const bool vnni = isa == Isa::avx512_bf16;
   float* d = buf;
   auto* q = reinterpret_cast<uint8_t*>(buf + whole_lines(size_t(nb)));
   float* d8 = buf + whole_lines(size_t(nb)) + whole_lines(size_t(k) / 4);
   const uint8_t offset = vnni ? 128 : 0;  // q + 128 wraps to the bits of the int8 q when offset is 0
-  const bool vector = active_isa() != Isa::portable;
+  const bool vector = isa != Isa::portable;
   for (int b = 0; b < nb; ++b) {
     const float* xb = x + b * kQ8Block;
     uint8_t* qb = q + b * kQ8Block;
